@@ -69,7 +69,7 @@ def conditions(sources: dict[str, Path]) -> dict[str, dict]:
 
 def units(trial: str, worlds: list[str], conds: dict[str, dict], repeats: int, seed: int,
           perturbations: dict[str, dict | None] | None = None) -> list[Unit]:
-    from experiments.ga import world_spec
+    from sim.world import world_spec
 
     found = []
     for world in worlds:

@@ -21,19 +21,10 @@ GA_WORKERS_PER_RUN = 1  # our choice: runs are parallel, not evaluations (no idl
 HAND_COST = 0.02  # relative cost of one hand-controller episode against one robot-generation of a GA run
 
 
-def world_spec(world: str) -> tuple[str, str, str | None]:
-    """(what the simulator loads, the world's name, its declared Table 3 column)."""
-    from sim.world import load_world
-
-    path = Path(world)
-    spec = str(path.resolve()) if path.suffix == ".toml" or path.is_file() else world
-    loaded = load_world(spec)
-    return spec, loaded.name, getattr(loaded, "criteria", None)
-
-
 def units(world: str, scenarios: list[str], repeats: int, hand_runs: int, seed: int, out: Path,
           generations: int | None = None) -> list[Unit]:
     from ga.population import criteria_column, parse_scheme
+    from sim.world import world_spec
 
     spec, name, declared = world_spec(world)
     criteria = criteria_column(name, None, declared)

@@ -23,6 +23,7 @@ from zlib import crc32
 
 import numpy as np
 
+from ga.evaluate import SCHEDULER_TIMEOUT_S
 from seeds.errors import UserError
 from seeds.files import write_atomic
 
@@ -192,7 +193,7 @@ def _dask(todo: list[Unit], workers: int, scheduler: str | None, finished) -> No
     cluster = None
     try:
         if scheduler:
-            client = Client(scheduler, timeout="30s")
+            client = Client(scheduler, timeout=f"{SCHEDULER_TIMEOUT_S}s")
         else:
             cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
                                    host="127.0.0.1", dashboard_address=None)

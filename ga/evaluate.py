@@ -4,7 +4,9 @@ A task is small plain data (the robot's behaviours as dicts and its seed key); a
 supervisor's t_i and c_i plus the robot's behaviours and L after the run. The seeds of an evaluation
 come from `numpy.random.SeedSequence` keyed by (run seed, generation, population, robot), so results
 never depend on how many workers there are or which one ran what. Every worker process builds ONE
-SimRobot in its initializer and resets it for each evaluation.
+SimRobot in its initializer and resets it for each evaluation. With a Dask scheduler the tasks go to
+the cluster instead: each Dask worker keeps one SimRobot per world, built from the world's TOML text
+sent with the task, so workers need seedtool installed but not the run's files.
 """
 
 from __future__ import annotations
@@ -19,8 +21,10 @@ import numpy as np
 
 from ga.controller import GAController
 from ga.population import Genome, genome_from_plain, genome_to_plain
+from seeds.errors import UserError
 from seeds.loop import run
 
+SCHEDULER_TIMEOUT_S = 30  # how long to keep trying to reach a Dask scheduler before giving up
 START_METHOD = "forkserver"  # pybullet is not fork-safe once a client exists; forkserver forks a clean server
 
 
@@ -83,14 +87,32 @@ def _work(task: dict) -> dict:
     return evaluate(_ROBOT, task)
 
 
-class Evaluator:
-    """Evaluates tasks on `workers` local processes (1: in this process), results in task order."""
+_CLUSTER_ROBOTS: dict = {}  # on a Dask worker: one simulator per world text
 
-    def __init__(self, world: str, workers: int) -> None:
+
+def _cluster_work(world: str, world_toml: str, task: dict) -> dict:
+    robot = _CLUSTER_ROBOTS.get(world_toml)
+    if robot is None:
+        import tomllib
+
+        from sim.robot import SimRobot
+        from sim.world import parse_world
+
+        robot = _CLUSTER_ROBOTS[world_toml] = SimRobot(parse_world(tomllib.loads(world_toml), world), seed=0)
+    return evaluate(robot, task)
+
+
+class Evaluator:
+    """Evaluates tasks on `workers` local processes (1: in this process) or, given a scheduler address,
+    on a Dask cluster; results in task order."""
+
+    def __init__(self, world: str, workers: int, scheduler: str | None = None) -> None:
         self.world = world
         self.workers = max(1, int(workers))
+        self.scheduler = scheduler
         self._robot = None
         self._pool: ProcessPoolExecutor | None = None
+        self._client = None
 
     def __enter__(self) -> Evaluator:
         return self
@@ -101,7 +123,17 @@ class Evaluator:
     def map(self, tasks: Sequence[Task], on_result: Callable[[int], None] | None = None) -> list[Result]:
         plain = [t.plain() for t in tasks]
         out: list[dict | None] = [None] * len(plain)
-        if self.workers == 1:
+        if self.scheduler:
+            from distributed import as_completed as dask_completed
+
+            client, text = self._dask()
+            futures = {client.submit(_cluster_work, self.world, text, task, pure=False): i for i, task in enumerate(plain)}
+            for future in dask_completed(futures):
+                i = futures[future]
+                out[i] = future.result()
+                if on_result:
+                    on_result(i)
+        elif self.workers == 1:
             if self._robot is None:
                 self._robot = _make_robot(self.world)
             for i, task in enumerate(plain):
@@ -120,7 +152,25 @@ class Evaluator:
                     on_result(i)
         return [result_from_plain(d) for d in out]
 
+    def _dask(self):
+        if self._client is None:
+            from sim.world import resolve
+
+            try:
+                from distributed import Client
+            except ImportError:
+                raise UserError("--scheduler needs Dask: pip install 'seedtool[cluster]'") from None
+            try:
+                self._client = Client(self.scheduler, timeout=f"{SCHEDULER_TIMEOUT_S}s")
+            except OSError as err:
+                raise UserError(f"--scheduler {self.scheduler}: cannot reach the Dask scheduler ({err})") from None
+            self._world_toml = resolve(self.world).read_text(encoding="utf-8")
+        return self._client, self._world_toml
+
     def close(self, abort: bool = False) -> None:
+        if self._client is not None:
+            client, self._client = self._client, None
+            client.close()
         if self._robot is not None:
             self._robot.close()
             self._robot = None

@@ -367,8 +367,10 @@ def new_run(run_dir: Path, config: RunConfig, command: str) -> dict:
     return manifest
 
 
-def evolve(run_dir: Path, workers: int, *, resume: bool = False, command: str = "", display: bool = True) -> seedfile.SeedFile:
-    """Run (or resume) the GA in run_dir to its end; the final seed file."""
+def evolve(run_dir: Path, workers: int, *, resume: bool = False, command: str = "", display: bool = True,
+           scheduler: str | None = None) -> seedfile.SeedFile:
+    """Run (or resume) the GA in run_dir to its end, evaluating on `workers` local processes or on the
+    Dask cluster at `scheduler`; the final seed file (identical either way)."""
     manifest = read_manifest(run_dir)
     config = config_of(manifest)
     scheme = parse_scheme(config.scheme)
@@ -396,7 +398,7 @@ def evolve(run_dir: Path, workers: int, *, resume: bool = False, command: str = 
         view.note(f"resuming {run_dir} after generation {gen.n}")
 
     try:
-        with _sigterm_as_interrupt(), Evaluator(config.world, workers) as evaluator:
+        with _sigterm_as_interrupt(), Evaluator(config.world, workers, scheduler) as evaluator:
             while gen is None or (history[-1]["criterion"] is None and gen.n + 1 < total):
                 if gen is None:
                     n, genomes = 0, [[empty_genome() for _ in range(scheme.size)] for _ in range(scheme.populations)]

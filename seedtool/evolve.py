@@ -17,16 +17,6 @@ DEFAULT_SEED = 0
 FORMATS = ("json", "msgpack")
 
 
-def _world_spec(world: str) -> tuple[str, str, str]:
-    """(spec the simulator loads, the world's name, its declared Table 3 column)."""
-    from sim.world import load_world
-
-    path = Path(world)
-    spec = str(path.resolve()) if path.suffix == ".toml" or path.is_file() else world
-    loaded = load_world(spec)
-    return spec, loaded.name, getattr(loaded, "criteria", None)
-
-
 def evolve(
     world: str = typer.Option(None, "--world", help=f"World name (world1, world2) or a .toml world file (default: {DEFAULT_WORLD})."),
     scheme: str = typer.Option(None, "--scheme", help=f"single-X (X >= 5) or KxX (K >= 5 populations of X) (default: {DEFAULT_SCHEME})."),
@@ -36,12 +26,14 @@ def evolve(
     generations: int = typer.Option(None, "--generations", min=1, help="Cap on the generations evaluated; a capped run still exports its five fittest."),
     criteria: str = typer.Option(None, "--criteria", help="Table 3 column to stop on: world1 or world2 (default: the world's own)."),
     resume: Path = typer.Option(None, "--resume", help="Continue the run in this directory (killed or interrupted at any point)."),
+    scheduler: str = typer.Option(None, "--scheduler", help="Evaluate on the Dask cluster at this address, e.g. tcp://host:8786 (pip install 'seedtool[cluster]'); same result as local."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No per-generation display."),
 ) -> None:
     """Run the long-term phase: the paper's GA in the pybullet sim (sections 4.2, 4.3, 5); writes a run
     directory ending in a seed file."""
     from ga import run as garun
     from ga.population import criteria_column, parse_scheme
+    from sim.world import world_spec
 
     n_workers = workers or os.cpu_count() or 1
     command = "seedtool " + shlex.join(sys.argv[1:])
@@ -50,16 +42,16 @@ def evolve(
                                       ("--generations", generations), ("--criteria", criteria)) if v is not None]
         if given:
             raise UserError(f"--resume {resume}: the run keeps its own configuration; drop {', '.join(given)}")
-        garun.evolve(resume, n_workers, resume=True, command=command, display=not quiet)
+        garun.evolve(resume, n_workers, resume=True, command=command, display=not quiet, scheduler=scheduler)
         return
     scheme_obj = parse_scheme(scheme or DEFAULT_SCHEME)
-    spec, name, declared = _world_spec(world or DEFAULT_WORLD)
+    spec, name, declared = world_spec(world or DEFAULT_WORLD)
     seed = DEFAULT_SEED if seed is None else seed
     config = garun.RunConfig(world=spec, world_name=name, scheme=scheme_obj.name, seed=seed,
                              generations=generations, criteria=criteria_column(name, criteria, declared))
     run_dir = out if out is not None else Path("runs") / f"{name}-{scheme_obj.name}-s{seed}"
     garun.new_run(run_dir, config, command)
-    garun.evolve(run_dir, n_workers, command=command, display=not quiet)
+    garun.evolve(run_dir, n_workers, command=command, display=not quiet, scheduler=scheduler)
 
 
 def export(

@@ -208,6 +208,15 @@ def load_world(name_or_path: str | Path | World) -> World:
     return parse_world(doc, str(path))
 
 
+def world_spec(world: str) -> tuple[str, str, str | None]:
+    """(what the simulator loads: a built-in name or an absolute .toml path, the world's name, its
+    declared Table 3 column), so a run records a world that any working directory can load again."""
+    path = Path(world)
+    spec = str(path.resolve()) if path.suffix == ".toml" or path.is_file() else world
+    loaded = load_world(spec)
+    return spec, loaded.name, getattr(loaded, "criteria", None)
+
+
 def parse_world(doc: dict, source: str = "<world>") -> World:
     """A World from an already-parsed TOML document; source names it in error messages."""
     top = _Reader(source, doc, "")

@@ -29,7 +29,8 @@ ARGS = ["--scheme", "single-5", "--generations", "2", "--seed", "3"]
 
 
 def _evolve(world, out, workers, **kw):
-    kw = {"scheme": "single-5", "seed": 3, "generations": 2, "criteria": None, "resume": None, "quiet": True} | kw
+    kw = {"scheme": "single-5", "seed": 3, "generations": 2, "criteria": None, "resume": None, "quiet": True,
+          "scheduler": None} | kw
     evolve(world=None if world is None else str(world), workers=workers, out=out, **kw)
 
 
@@ -97,6 +98,21 @@ def test_evaluation_independent_of_worker_count(tmp_path):
         again = two.map(tasks[::-1])[::-1]  # another order on reused workers
     assert a == b == again
     assert len({r.t for r in a}) > 1
+
+
+def test_dask_cluster_evaluations_give_the_local_run(runs, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        _evolve(runs["world"], tmp_path / "dask", workers=1, scheduler=cluster.scheduler_address)
+    assert _content(tmp_path / "dask" / garun.SEED_FILE) == _content(runs["one"] / garun.SEED_FILE)
+
+
+def test_unreachable_scheduler_is_one_line(runs, tmp_path, monkeypatch):
+    pytest.importorskip("distributed")
+    monkeypatch.setattr("ga.evaluate.SCHEDULER_TIMEOUT_S", 1)
+    with pytest.raises(UserError, match="--scheduler tcp://127.0.0.1:9: cannot reach"):
+        _evolve(runs["world"], tmp_path / "nowhere", workers=1, scheduler="tcp://127.0.0.1:9")
 
 
 def test_capped_run_files(runs):
