@@ -26,8 +26,10 @@ from sim.world import World, load_world
 
 MAX_SUBSTEP_M = 0.012  # travel per substep: under the 2 cm wall thickness and a third of the robot radius
 CONTACT_MARGIN = 0.005  # a robot farther than this from every solid's bounding box cannot touch it
+IR_MARGIN = 0.01  # beyond IR range + this (a marker's depth and more) no IR ray can hit anything
 PUSH_ITERATIONS = 6  # contact resolutions per substep (a corner needs two or three)
 _FAR = epuck.ir_response(epuck.IR_RANGE)  # what a sensor reads with nothing in range
+_MISSES = ((-1, -1, 1.0),) * N_IR  # rayTestBatch: (object, link, fraction) of a ray that hits nothing
 _IR_RAYS = tuple((px, py, math.cos(a), math.sin(a)) for (px, py), a in zip(epuck.IR_POSITIONS, epuck.IR_HEADINGS))
 DUMMY_TURN_CHANGE = 0.1  # per step, the chance that a dummy picks a new wander curvature
 DUMMY_MAX_BIAS = 0.35  # the largest fraction of its speed a dummy's wander cuts from one wheel
@@ -146,7 +148,11 @@ class SimRobot:
             sx, sy = x + px * c - py * s, y + px * s + py * c
             starts.append((sx, sy, z))
             ends.append((sx + reach * (dx * c - dy * s), sy + reach * (dx * s + dy * c), z))
-        hits = self.scene.rays(k, starts, ends, self.scene.robot_mask[k])
+        margin = epuck.IR_RANGE + IR_MARGIN
+        if self.scene.near_solid(k, x, y, margin) or self._near_robot(k, x, y, margin):
+            hits = self.scene.rays(k, starts, ends, self.scene.robot_mask[k])
+        else:  # open space: the rays would all miss
+            hits = _MISSES
         noise = (self._rng if k == 0 else self._dummy_rng).standard_normal(N_IR).tolist()
         pert = self.perturbation
         gain, noise_gain = pert.ir_gain, pert.ir_noise
@@ -183,8 +189,8 @@ class SimRobot:
         self.scene.place(k, x, y, h)
         return x, y
 
-    def _near_robot(self, k: int, x: float, y: float) -> bool:
-        reach = 2 * epuck.BODY_RADIUS + CONTACT_MARGIN
+    def _near_robot(self, k: int, x: float, y: float, margin: float = CONTACT_MARGIN) -> bool:
+        reach = 2 * epuck.BODY_RADIUS + margin
         return any(j != k and abs(p[0] - x) < reach and abs(p[1] - y) < reach for j, p in enumerate(self.poses))
 
     def _clear_of_door(self, door: int) -> bool:

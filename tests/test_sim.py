@@ -235,6 +235,27 @@ def test_same_seed_same_trajectory_bit_for_bit_across_processes(world):
     assert outs[0] == outs[1] and len(outs[0]) > 64
 
 
+def test_open_space_shortcut_reads_what_the_rays_read():
+    """The IR skips its ray cast far from everything; at poses on both sides of that margin, near
+    walls, markers, obstacles and the dummy, the readings must equal a forced ray cast."""
+    g = np.random.default_rng(3)
+    r = SimRobot("world2")  # with its noise: both calls must draw it identically
+    shortcut, forced = [], []
+    for _ in range(300):
+        x, y, h = g.uniform(0.04, 5.96), g.uniform(0.04, 1.96), g.uniform(-math.pi, math.pi)
+        put(r, x, y, h)
+        state = r._rng.bit_generator.state
+        shortcut.append(r._ir(0))
+        r._rng.bit_generator.state = state
+        real = r.scene.near_solid
+        r.scene.near_solid = lambda *a: True
+        forced.append(r._ir(0))
+        r.scene.near_solid = real
+    r.close()
+    assert shortcut == forced
+    assert sum(max(v) >= 250 for v in forced) >= 10  # some poses really were near something
+
+
 def test_world2_keeps_the_dummy_in_the_mission_robots_room():
     world = load_world("world2")
     r = SimRobot(world, perturbation=QUIET)
