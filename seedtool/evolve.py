@@ -26,7 +26,7 @@ def evolve(
     generations: int = typer.Option(None, "--generations", min=1, help="Cap on the generations evaluated; a capped run still exports its five fittest."),
     criteria: str = typer.Option(None, "--criteria", help="Table 3 column to stop on: world1 or world2 (default: the world's own)."),
     resume: Path = typer.Option(None, "--resume", help="Continue the run in this directory (killed or interrupted at any point)."),
-    scheduler: str = typer.Option(None, "--scheduler", help="Evaluate on the Dask cluster at this address, e.g. tcp://host:8786 (pip install 'seedtool[cluster]'); same result as local."),
+    scheduler: str = typer.Option(None, "--scheduler", help="Evaluate on the Dask cluster at this address, e.g. tcp://host:8786 (needs the cluster extra: pip install seedtool\\[cluster]); same result as local."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No per-generation display."),
 ) -> None:
     """Run the long-term phase: the paper's GA in the pybullet sim (sections 4.2, 4.3, 5); writes a run

@@ -17,8 +17,8 @@ app = typer.Typer(no_args_is_help=True, help="The paper's experiments and the im
 
 DEFAULT_SEED = 0
 
-_OUT = "Experiment directory; re-run with the same one to resume [default: runs/experiment-<kind>]."
-_WORKERS = "Units run side by side (local processes or LocalCluster workers) [default: the number of CPUs]."
+_OUT = "Experiment directory; re-run with the same one to resume (default: runs/experiment-<kind>)."
+_WORKERS = "Units run side by side (local processes or LocalCluster workers) (default: the number of CPUs)."
 _BACKEND = "local: processes on this machine; dask: a Dask cluster (--scheduler, else a LocalCluster)."
 _SCHEDULER = "Dask scheduler address, e.g. tcp://host:8786 (implies --backend dask)."
 
@@ -73,9 +73,9 @@ def _split(text: str | None, default, what: str) -> list[str]:
 @app.command("ga")
 def ga(
     world: str = typer.Option("world1", "--world", help="world1, world2 or a .toml world file."),
-    repeats: int = typer.Option(None, "--repeats", min=0, help="GA runs per scenario [default: 10, section 5.1]; 0: only the hand runs."),
-    scenarios: str = typer.Option(None, "--scenarios", help="Comma-separated schemes [default: single-25,single-40,single-50,5x5,5x8,5x10]."),
-    hand_runs: int = typer.Option(None, "--hand-runs", min=0, help="Hand-designed controller runs [default: 240, section 5.1]."),
+    repeats: int = typer.Option(None, "--repeats", min=0, help="GA runs per scenario (default: 10, section 5.1); 0: only the hand runs."),
+    scenarios: str = typer.Option(None, "--scenarios", help="Comma-separated schemes (default: single-25,single-40,single-50,5x5,5x8,5x10)."),
+    hand_runs: int = typer.Option(None, "--hand-runs", min=0, help="Hand-designed controller runs (default: 240, section 5.1)."),
     generations: int = typer.Option(None, "--generations", min=1, help="Cap on each GA run's generations (not the paper's; for quick checks)."),
     out: Path = typer.Option(None, "--out", help=_OUT),
     workers: int = typer.Option(None, "--workers", min=1, help=_WORKERS),
@@ -117,10 +117,10 @@ def _trial_conditions(given: list[str] | None):
 
 @app.command("ais")
 def ais(
-    repeats: int = typer.Option(None, "--repeats", min=1, help="Episodes per condition and world [default: 20]."),
-    worlds: str = typer.Option(None, "--worlds", help="Comma-separated worlds [default: world1,world2,world3]."),
+    repeats: int = typer.Option(None, "--repeats", min=1, help="Episodes per condition and world (default: 20)."),
+    worlds: str = typer.Option(None, "--worlds", help="Comma-separated worlds (default: world1,world2,world3)."),
     seeds: list[str] = typer.Option(None, "--seeds", help="NAME=FILE: run this seed file as seeded-NAME (repeatable) "
-                                    "[default: seeds/reference/world1-5x5 and world2-5x5]."),
+                                    "(default: seeds/reference/world1-5x5 and world2-5x5)."),
     out: Path = typer.Option(None, "--out", help=_OUT),
     workers: int = typer.Option(None, "--workers", min=1, help=_WORKERS),
     seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, help="Seed every episode's seed is derived from."),
@@ -143,11 +143,11 @@ def ais(
 
 @app.command("gap")
 def gap(
-    repeats: int = typer.Option(None, "--repeats", min=1, help="Episodes per controller and level [default: 10]."),
-    world: str = typer.Option(None, "--world", help="World [default: world1]."),
-    levels: str = typer.Option(None, "--levels", help="Comma-separated perturbation levels [default: all; see docs/experiments.md]."),
+    repeats: int = typer.Option(None, "--repeats", min=1, help="Episodes per controller and level (default: 10)."),
+    world: str = typer.Option(None, "--world", help="World (default: world1)."),
+    levels: str = typer.Option(None, "--levels", help="Comma-separated perturbation levels (default: all; see docs/experiments.md)."),
     seeds: list[str] = typer.Option(None, "--seeds", help="NAME=FILE: run this seed file as seeded-NAME (repeatable) "
-                                    "[default: seeds/reference/world1-5x5 and world2-5x5]."),
+                                    "(default: seeds/reference/world1-5x5 and world2-5x5)."),
     out: Path = typer.Option(None, "--out", help=_OUT),
     workers: int = typer.Option(None, "--workers", min=1, help=_WORKERS),
     seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, help="Seed every episode's seed is derived from."),
