@@ -113,6 +113,7 @@ class Evaluator:
         self._robot = None
         self._pool: ProcessPoolExecutor | None = None
         self._client = None
+        self._world_toml = ""
 
     def __enter__(self) -> Evaluator:
         return self
@@ -123,33 +124,30 @@ class Evaluator:
     def map(self, tasks: Sequence[Task], on_result: Callable[[int], None] | None = None) -> list[Result]:
         plain = [t.plain() for t in tasks]
         out: list[dict | None] = [None] * len(plain)
-        if self.scheduler:
-            from distributed import as_completed as dask_completed
-
-            client, text = self._dask()
-            futures = {client.submit(_cluster_work, self.world, text, task, pure=False): i for i, task in enumerate(plain)}
-            for future in dask_completed(futures):
-                i = futures[future]
-                out[i] = future.result()
-                if on_result:
-                    on_result(i)
-        elif self.workers == 1:
+        if self.scheduler is None and self.workers == 1:
             if self._robot is None:
                 self._robot = _make_robot(self.world)
             for i, task in enumerate(plain):
                 out[i] = evaluate(self._robot, task)
                 if on_result:
                     on_result(i)
+            return [result_from_plain(d) for d in out]
+        if self.scheduler is not None:
+            from distributed import as_completed as completed
+
+            client, text = self._dask()
+            futures = {client.submit(_cluster_work, self.world, text, task, pure=False): i for i, task in enumerate(plain)}
         else:
+            completed = as_completed
             if self._pool is None:
                 self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context(START_METHOD),
                                                  initializer=_init_worker, initargs=(self.world,))
             futures = {self._pool.submit(_work, task): i for i, task in enumerate(plain)}
-            for future in as_completed(futures):
-                i = futures[future]
-                out[i] = future.result()
-                if on_result:
-                    on_result(i)
+        for future in completed(futures):
+            i = futures[future]
+            out[i] = future.result()
+            if on_result:
+                on_result(i)
         return [result_from_plain(d) for d in out]
 
     def _dask(self):
