@@ -34,6 +34,12 @@ RESYNC_PREAMBLE = bytes(5) + sercom.REQUEST_EOL
 _TICK_SLACK = 1e-6  # absorb float round-off when snapping the host clock to control periods
 MODES = ("binary", "ascii")
 
+try:  # a vanished pty or USB adapter makes pyserial's flush raise termios.error, which is no OSError
+    from termios import error as _TermiosError
+except ImportError:  # Windows
+    _TermiosError = OSError
+PORT_ERRORS = (serial.SerialException, OSError, _TermiosError)
+
 
 def _reply_pattern(letter: str, numeric: bool) -> re.Pattern[bytes]:
     """A reply to `letter` at the end of a line; whatever precedes it in the line is stale or garbage."""
@@ -85,7 +91,7 @@ class SerialEpuck:
         self._steps = 0
         try:
             self._connect()
-        except (serial.SerialException, OSError, ValueError) as err:
+        except (*PORT_ERRORS, ValueError) as err:
             self._close_port()
             raise UserError(f"serial port {port_url}: cannot open: {err}") from None
         except LinkLost as err:
@@ -220,7 +226,7 @@ class SerialEpuck:
                 self._connect()
                 self.reconnects += 1
                 return
-            except (serial.SerialException, OSError, LinkLost) as again:
+            except (*PORT_ERRORS, LinkLost) as again:
                 last = again
                 time.sleep(REOPEN_PAUSE_S)
 
@@ -234,7 +240,7 @@ class SerialEpuck:
                 result = self._attempt(what, once)
                 self._lost_since = None
                 return result
-            except (serial.SerialException, OSError) as err:
+            except PORT_ERRORS as err:
                 self._reconnect(err)
 
     def _attempt(self, what: str, once):
