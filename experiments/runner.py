@@ -24,6 +24,7 @@ from zlib import crc32
 import numpy as np
 
 from ga.evaluate import SCHEDULER_TIMEOUT_S
+from seeds import __version__
 from seeds.errors import UserError
 from seeds.files import write_atomic
 
@@ -93,7 +94,7 @@ class Store:
     def put(self, unit: Unit, result: dict) -> None:
         path = self.path(unit.key)
         path.parent.mkdir(parents=True, exist_ok=True)
-        doc = {"format": RESULT_FORMAT, "key": unit.key, "spec": unit.spec, "result": result}
+        doc = {"format": RESULT_FORMAT, "key": unit.key, "spec": unit.spec, "result": result, "tool_version": __version__}
         write_atomic(path, json.dumps(doc, indent=1) + "\n")
 
     def scan(self, prefix: str) -> dict[str, dict]:

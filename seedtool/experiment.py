@@ -11,6 +11,7 @@ from pathlib import Path
 
 import typer
 
+from seeds import __version__
 from seeds.errors import UserError
 
 app = typer.Typer(no_args_is_help=True, help="The paper's experiments and the immune-network trials.")
@@ -46,7 +47,7 @@ def _progress(quiet: bool, describe):
 
 def _header(kind: str, store, workers: int, backend: str, seed: int, extra: str = "") -> str:
     return (f"Command: `seedtool {' '.join(sys.argv[1:])}`  \nout: `{store.out}`; --seed {seed}; backend {backend}, "
-            f"{workers} workers; host {platform.node()} ({os.cpu_count()} CPUs). {extra}\n")
+            f"{workers} workers; host {platform.node()} ({os.cpu_count()} CPUs); seedtool {__version__}. {extra}\n")
 
 
 def _episode_line(r: dict) -> str:

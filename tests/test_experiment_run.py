@@ -14,6 +14,7 @@ import pytest
 
 from experiments import ais
 from experiments.runner import RESULTS, Store, execute, run_units
+from seeds import __version__
 from seeds.errors import UserError
 from seeds.seedfile import EXAMPLE
 from seedtool import experiment
@@ -46,12 +47,14 @@ def test_ga_experiment_end_to_end_and_rerun_is_a_no_op(worlds, tmp_path):
     doc = json.loads(files[0].read_text())
     r = doc["result"]
     assert doc["spec"]["scheme"] == "5x2" and r["generations"] == 1 and r["workers"] == 1 and r["tau"] > 0
+    assert doc["tool_version"] == __version__
     assert r["Z_s"] == pytest.approx(100 * r["seedfile"]["metrics"]["Z_s"])
     assert (Path(r["run_dir"]) / "seeds.seed.json").is_file()
     seeds = {json.loads(f.read_text())["spec"]["seed"] for f in files}
     assert len(seeds) == len(files)  # distinct derived seeds
     md = (out / "ga-report.md").read_text()
     assert "| 5x2 | 2 |" in md and "Hand-designed controller: 2 runs" in md
+    assert "--seed 4" in md and f"seedtool {__version__}" in md
     assert (out / "ga-open-boxplots.png").is_file() and (out / "hand-open-runs.csv").is_file()
     before = {f: f.stat().st_mtime_ns for f in files}
     _ga(worlds / "open.toml", out)  # everything is done: nothing runs again
