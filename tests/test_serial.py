@@ -223,6 +223,19 @@ def test_disconnect_ends_in_linklost_not_a_hang(transport):
         robot.close()  # stops what it can, never raises
 
 
+def test_a_vanished_pty_is_a_lost_link_not_a_termios_crash():
+    termios = pytest.importorskip("termios")
+    with _mock("pty") as mock:
+        robot = SerialEpuck(mock.url, period=0, timeout=0.5, reconnect_s=0.3)
+        robot.read()
+        mock.stop()  # the robot's end of the pty is gone, as when a USB adapter is pulled
+        with pytest.raises(termios.error):
+            robot._port.reset_input_buffer()  # what pyserial raises then: no OSError
+        with pytest.raises(LinkLost, match="not re-established within 0.3 s"):
+            robot.read()
+        robot.close()
+
+
 def test_reconnects_to_a_robot_that_comes_back():
     first = _mock("tcp", faults=Faults(disconnect_after=8)).start()
     port = int(first.url.rsplit(":", 1)[1])
