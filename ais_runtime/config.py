@@ -8,12 +8,15 @@ the reason. docs/runtime.md gives the equations these constants enter.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 from seeds.errors import UserError
+from seeds.files import FileRefused, load_toml
 from seeds.reinforcement import REPLACE_BELOW, STALL_S
+
+
+MAX_BYTES = 64 * 1024  # our choice: a network config above this is refused unread (every constant fits in 1 KiB)
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,11 +75,9 @@ def load_config(path: str | Path | None) -> NetworkConfig:
         return NetworkConfig()
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise UserError(f"--config {path}: cannot read ({err.strerror or err})") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise UserError(f"--config {path}: not valid TOML ({err})") from None
+        data = load_toml(path, MAX_BYTES)  # the shared safe reader: no FIFO, directory, huge file, deep nesting
+    except FileRefused as err:
+        raise UserError(f"--config {err}") from None
     return config_from_dict(data, where=str(path))
 
 

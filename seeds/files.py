@@ -1,10 +1,30 @@
-"""Atomic file writes: a file is either its old content or its complete new content, never half."""
+"""Files: atomic writes, and safe reading of the files a user hands us (worlds, configs, runs, seeds).
+
+`write_atomic`: a file is either its old content or its complete new content, never half.
+
+Reading a user file never blocks and never runs away: `read_bounded` refuses anything but a regular
+file (a directory, a FIFO, a device) without opening it for a blocking read, and refuses a file above
+its size limit unread; `load_toml` and `load_json` then parse it and `check_plain` bounds the parsed
+document's nesting depth and integers, so no later code meets a RecursionError or an OverflowError.
+Every refusal is a UserError "<path>: <problem>" (`FileRefused`, with the problem alone in `.problem`).
+"""
 
 from __future__ import annotations
 
+import json
+import math
 import os
+import stat
 import tempfile
+import tomllib
 from pathlib import Path
+from typing import Any
+
+from seeds.errors import UserError
+
+MAX_DEPTH = 32  # our choice: tables and arrays nested deeper than this in a user file are refused (a world needs 3)
+INT_BOUND = 1 << 63  # TOML's integers are 64-bit signed (toml.io 1.0.0, "Integer"); JSON ones are held to the same
+_SHOW_CHARS = 60  # a key or value quoted in a message is cut to this, so a hostile file cannot flood the output
 
 
 def write_atomic(path: str | os.PathLike, data: bytes | str) -> None:
@@ -25,3 +45,141 @@ def write_atomic(path: str | os.PathLike, data: bytes | str) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+class FileRefused(UserError):
+    """A user file that cannot be read or parsed safely: "<path>: <problem>"."""
+
+    def __init__(self, path: str | os.PathLike, problem: str) -> None:
+        self.path = str(path)
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}")
+
+
+def _kind(mode: int) -> str:
+    for test, name in ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def reason(err: OSError) -> str:
+    """An OSError as the few words a one-line message needs ("Permission denied")."""
+    return err.strerror or str(err)
+
+
+def read_bounded(path: str | os.PathLike, max_bytes: int) -> bytes:
+    """The bytes of the regular file at path, refused (FileRefused) if it is anything else or above max_bytes."""
+    try:
+        st = os.stat(path)  # before opening: opening a FIFO blocks, opening a device may act on it
+        if not stat.S_ISREG(st.st_mode):
+            raise FileRefused(path, f"not a regular file ({_kind(st.st_mode)})")
+        # O_NONBLOCK: should a FIFO be swapped in after the stat, the open still returns at once
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
+        with os.fdopen(fd, "rb") as f:
+            st = os.fstat(f.fileno())
+            if not stat.S_ISREG(st.st_mode):
+                raise FileRefused(path, f"not a regular file ({_kind(st.st_mode)})")
+            if st.st_size > max_bytes:
+                raise FileRefused(path, f"{st.st_size} bytes is above the limit of {max_bytes} bytes")
+            data = f.read(max_bytes + 1)
+    except OSError as err:
+        raise FileRefused(path, f"cannot read: {reason(err)}") from None
+    if len(data) > max_bytes:  # it grew after the stat
+        raise FileRefused(path, f"above the limit of {max_bytes} bytes")
+    return data
+
+
+def show(value: Any) -> str:
+    """A value for a one-line message: short scalars as they are, long ones cut, containers named."""
+    if isinstance(value, str):
+        return json.dumps(value[:_SHOW_CHARS], ensure_ascii=False)[:-1] + ('..."' if len(value) > _SHOW_CHARS else '"')
+    if isinstance(value, bool) or value is None:
+        return json.dumps(value)
+    if isinstance(value, int):
+        digits = len(str(abs(value))) if abs(value) < 10 ** 40 else None
+        return repr(value) if digits is not None else f"an integer of about {int(value.bit_length() * 0.30103)} digits"
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, dict):
+        return "a table"
+    if isinstance(value, list):
+        return "an array"
+    return f"a {type(value).__name__}"
+
+
+def check_plain(doc: Any, source: str, max_depth: int = MAX_DEPTH, finite: bool = False) -> Any:
+    """doc, after refusing (FileRefused) nesting deeper than max_depth, integers outside 64 bits and,
+    with finite, floats that are not finite.
+
+    Walks without recursion, so a document of any shape is checked in bounded stack."""
+    stack: list[tuple[Any, str, int]] = [(doc, "", 0)]
+    while stack:
+        value, where, depth = stack.pop()
+        if isinstance(value, dict | list):
+            if depth >= max_depth:
+                raise FileRefused(source, f"{where or 'top level'}: nested deeper than {max_depth} levels")
+            items = value.items() if isinstance(value, dict) else enumerate(value)
+            for key, item in items:
+                if isinstance(key, str):
+                    name = key if len(key) <= _SHOW_CHARS else key[:_SHOW_CHARS] + "..."
+                    here = f"{where}.{name}" if where else name
+                else:
+                    here = f"{where}[{key}]"
+                stack.append((item, here, depth + 1))
+        elif isinstance(value, int) and not isinstance(value, bool) and not -INT_BOUND <= value < INT_BOUND:
+            raise FileRefused(source, f"{where or 'top level'}: {show(value)} is outside the 64-bit integers")
+        elif finite and isinstance(value, float) and not math.isfinite(value):
+            raise FileRefused(source, f"{where or 'top level'}: {value} is not a finite number")
+    return doc
+
+
+def _text(data: bytes, source: str) -> str:
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise FileRefused(source, f"not UTF-8: byte 0x{data[err.start]:02x} at offset {err.start}") from None
+    return text
+
+
+def parse_toml(data: bytes, source: str, max_depth: int = MAX_DEPTH) -> dict:
+    """A TOML document from bytes, checked by check_plain; source names it in messages."""
+    text = _text(data, source)
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise FileRefused(source, f"not valid TOML: {err}") from None
+    except RecursionError:
+        raise FileRefused(source, f"nested deeper than {max_depth} levels") from None
+    except ValueError as err:  # e.g. an integer with more digits than Python converts
+        raise FileRefused(source, f"not valid TOML: {str(err).split(':')[0][:_SHOW_CHARS]}") from None
+    return check_plain(doc, source, max_depth)
+
+
+def load_toml(path: str | os.PathLike, max_bytes: int, max_depth: int = MAX_DEPTH) -> dict:
+    """The TOML document in a user file, read and checked safely (see the module docstring)."""
+    return parse_toml(read_bounded(path, max_bytes), str(path), max_depth)
+
+
+def _no_constant(text: str) -> Any:
+    raise ValueError(f"{text} is not a JSON number")
+
+
+def parse_json(data: bytes, source: str, max_depth: int = MAX_DEPTH) -> Any:
+    """A strict JSON document (no NaN or Infinity) from bytes, checked by check_plain."""
+    text = _text(data, source)
+    try:
+        doc = json.loads(text, parse_constant=_no_constant)
+    except json.JSONDecodeError as err:
+        raise FileRefused(source, f"not valid JSON: {err}") from None
+    except RecursionError:
+        raise FileRefused(source, f"nested deeper than {max_depth} levels") from None
+    except ValueError as err:
+        raise FileRefused(source, f"not valid JSON: {str(err).split(':')[0][:_SHOW_CHARS]}") from None
+    return check_plain(doc, source, max_depth, finite=True)  # an overflowing literal such as 1e999 is inf
+
+
+def load_json(path: str | os.PathLike, max_bytes: int, max_depth: int = MAX_DEPTH) -> Any:
+    """The strict JSON document in a user file, read and checked safely."""
+    return parse_json(read_bounded(path, max_bytes), str(path), max_depth)

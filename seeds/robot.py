@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -10,6 +11,8 @@ import numpy as np
 IR_PERIOD_S = 0.192  # section 4.2: "The infra-red sensors are read every 192 milliseconds"
 CAMERA_PERIOD_S = 0.384  # section 4.2: "the camera is read every 384 milliseconds, but only if no obstacles"
 SPEED_UNIT_RAD_S = 0.00683  # section 3: "the speed unit for the wheels is set to 0.00683 radians/s"
+MAX_WHEEL_RAD_S = 2 * math.pi  # research/epuck.md 1: the e-puck1 firmware clamps its motors to +-1000 steps/s, 2 pi rad/s
+MAX_WHEEL_SPEED = MAX_WHEEL_RAD_S / SPEED_UNIT_RAD_S  # the same in speed units (919.9); Table 2's wheels need at most 800
 MOTOR_WATCHDOG_S = 0.5  # our safety rule: a robot side stops its motors after 500 ms without a wheel command
 N_IR = 8  # the e-puck's ring of eight IR sensors, ps0..ps7 clockwise from the front right (section 3)
 

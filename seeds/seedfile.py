@@ -15,7 +15,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import stat
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -28,7 +27,7 @@ from seeds import __version__
 from seeds.antigens import ANTIGEN_NAMES, N_ANTIGENS, Antigen
 from seeds.behaviours import ATTRIBUTES, LIMITS, Behaviour, BehaviourType, Side, random_behaviour
 from seeds.errors import UserError
-from seeds.files import write_atomic
+from seeds.files import FileRefused, read_bounded, write_atomic
 
 FORMAT = "seedtool.seed"
 VERSION = 1
@@ -489,20 +488,13 @@ def _encoding_of(path: Path) -> Encoding | None:
 
 def _read(path: str | os.PathLike) -> tuple[bytes | None, Encoding | None, list[str]]:
     """The bytes and encoding of a seed file, or the problem that stops it being read."""
-    path = Path(path)
     try:
-        st = path.stat()  # before opening: a FIFO would block, an oversized file is never read
-        if not stat.S_ISREG(st.st_mode):
-            return None, None, ["not a regular file"]
-        encoding = _encoding_of(path)
-        if encoding is None:
-            return None, None, [_SUFFIX_PROBLEM.format(path.suffix or "(none)")]
-        if st.st_size > MAX_BYTES:
-            return None, None, [f"{st.st_size} bytes is above the limit of {MAX_BYTES} bytes"]
-        with open(path, "rb") as f:
-            data = f.read(MAX_BYTES + 1)  # a file that grew meanwhile is still caught by _parse
-    except OSError as err:
-        return None, None, [f"cannot read: {err.strerror or err}"]
+        data = read_bounded(path, MAX_BYTES)  # a FIFO, a directory or an oversized file is never read
+    except FileRefused as err:
+        return None, None, [err.problem]
+    encoding = _encoding_of(Path(path))
+    if encoding is None:
+        return None, None, [_SUFFIX_PROBLEM.format(Path(path).suffix or "(none)")]
     return data, encoding, []
 
 

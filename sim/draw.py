@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import math
 from pathlib import Path
 
@@ -16,6 +17,11 @@ from sim.epuck import BODY_RADIUS  # noqa: E402
 from sim.world import Wall, World  # noqa: E402
 
 
+INCHES_PER_M = 2.2  # map scale: a 6 m x 2 m building is a 13 x 4.4 inch picture ...
+MAX_INCHES = 16.0  # ... and no picture is wider or taller than this (a 100 m world is scaled down to fit)
+MIN_INCHES = (4.0, 2.5)
+
+
 def _rgb(c) -> tuple[float, float, float]:
     return (c[0] / 255, c[1] / 255, c[2] / 255)
 
@@ -28,10 +34,15 @@ def _wall_polygon(w: Wall, depth: float | None = None) -> list[tuple[float, floa
     return [(ax - uy * d, ay + ux * d), (bx - uy * d, by + ux * d), (bx + uy * d, by - ux * d), (ax + uy * d, ay - ux * d)]
 
 
+def _figsize(width_m: float, height_m: float) -> tuple[float, float]:
+    scale = min(INCHES_PER_M, MAX_INCHES / max(width_m, height_m, 1e-9))
+    return max(MIN_INCHES[0], width_m * scale), max(MIN_INCHES[1], height_m * scale)
+
+
 def draw_map(world: World, path: str | Path, trajectory=None, title: str | None = None) -> None:
     """Write a PNG top view of the world, with an optional (N, 2) trajectory of the mission robot."""
     x0, y0, x1, y1 = world.bounds
-    fig, ax = plt.subplots(figsize=(max(4.0, (x1 - x0) * 2.2), max(2.5, (y1 - y0) * 2.2)), dpi=110)
+    fig, ax = plt.subplots(figsize=_figsize(x1 - x0, y1 - y0), dpi=110)
     for room in world.rooms:
         ax.text(room.area[0] + 0.05, room.area[3] - 0.12, room.name, fontsize=7, color="0.4")
         ax.plot(*room.reposition, marker="x", color="0.55", markersize=5)
@@ -68,8 +79,6 @@ def draw_map(world: World, path: str | Path, trajectory=None, title: str | None 
     ax.set_title(title or f"{world.name}: {world.description}", fontsize=8)
     ax.tick_params(labelsize=6)
     fig.tight_layout()
-    import io
-
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
     plt.close(fig)

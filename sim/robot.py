@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from seeds.antigens import OBSTACLE_THRESHOLD
-from seeds.robot import IR_PERIOD_S, N_IR, Observation, Status
+from seeds.robot import IR_PERIOD_S, MAX_WHEEL_SPEED, N_IR, Observation, Status
 from seeds.vision import CAMERA_FOV_RAD, CAMERA_HEIGHT, CAMERA_WIDTH
 from sim import epuck
 from sim.scene import MARKERS, Scene
@@ -102,7 +102,11 @@ class SimRobot:
         return img
 
     def drive(self, left: float, right: float) -> None:
-        self._wheels[0] = (float(left), float(right) * (1.0 + self.perturbation.wheel_error))
+        """Wheel speeds clamped to the e-puck's +-MAX_WHEEL_SPEED, as its firmware clamps them; every robot
+        side built on this sim (the serial, zenoh, WiFi and I2C mocks) gets the clamp here. A non-finite
+        speed is a ValueError."""
+        left, right = _clamp_speed(left), _clamp_speed(right)
+        self._wheels[0] = (left, right * (1.0 + self.perturbation.wheel_error))
 
     def step(self) -> None:
         sup = self.supervisor
@@ -211,6 +215,13 @@ class SimRobot:
             self._bias[k] = self._dummy_rng.uniform(-DUMMY_MAX_BIAS, DUMMY_MAX_BIAS)
         b = self._bias[k]
         return speed * (1 - max(b, 0)), speed * (1 + min(b, 0))
+
+
+def _clamp_speed(v: float) -> float:
+    v = float(v)
+    if not math.isfinite(v):
+        raise ValueError(f"wheel speed {v} is not a finite number")
+    return max(-MAX_WHEEL_SPEED, min(MAX_WHEEL_SPEED, v))
 
 
 def _distance_to_segment(pt, a, b) -> float:

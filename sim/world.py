@@ -6,11 +6,13 @@ See docs/worlds.md for the format. Everything is in metres and radians, x right,
 from __future__ import annotations
 
 import math
-import tomllib
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from seeds.errors import UserError
+from seeds.files import load_toml, parse_toml, show
+from seeds.robot import MAX_WHEEL_SPEED
 
 WORLDS_DIR = Path(__file__).parent / "worlds"
 
@@ -18,6 +20,20 @@ WALL_THICKNESS = 0.02  # our choice: 2 cm walls, thick enough that no 192 ms ste
 SOLID_HEIGHT = 0.10  # our choice: walls, doors and obstacles are 10 cm tall (the e-puck is 4.5 cm)
 MARKER_DEPTH = 0.004  # a marker is a 4 mm thin blue strip centred on its segment (a wall face)
 DUMMY_SPEED = 400  # our choice: the dummy wanders at half the top speed of Table 2 (speed units)
+
+# Bounds on everything a world file can say (docs/worlds.md), so no world can make the simulator, the
+# map or a run blow up. Each is our choice, far beyond the paper's 6 m x 2 m buildings.
+MAX_BYTES = 256 * 1024  # a world file above this is refused unread (World 2 is 2.5 KiB)
+MAX_COORD_M = 50.0  # every x and y lies within +-50 m
+MIN_SIZE_M = 0.001  # thicknesses, heights, sizes and radii are 1 mm ...
+MAX_SIZE_M = 10.0  # ... to 10 m
+MAX_ANGLE_RAD = math.tau  # headings and yaws within one turn either way
+MAX_ROOMS = 16
+MAX_ITEMS = 500  # walls, markers or obstacles, each (checking, building and drawing stay well under a second)
+MAX_DUMMIES = 5  # sim/scene.py has one collision group for each of six robots
+MAX_NAME = 64  # a world's name names run directories: letters, digits, '.', '_', '-'
+MAX_TEXT = 500  # a description or room name
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 
 Colour = tuple[int, int, int]
 WALL_COLOUR: Colour = (205, 205, 200)
@@ -110,8 +126,12 @@ class World:
 
     @property
     def bounds(self) -> tuple[float, float, float, float]:
-        xs = [p for w in self.walls for p in (w.seg.a[0], w.seg.b[0])]
-        ys = [p for w in self.walls for p in (w.seg.a[1], w.seg.b[1])]
+        """xmin, ymin, xmax, ymax of the rooms, walls, doors and finish line (a world may have no walls)."""
+        xs = [x for r in self.rooms for x in (r.area[0], r.area[2])]
+        ys = [y for r in self.rooms for y in (r.area[1], r.area[3])]
+        for seg in [w.seg for w in self.walls + self.doors] + [self.finish]:
+            xs += (seg.a[0], seg.b[0])
+            ys += (seg.a[1], seg.b[1])
         return min(xs), min(ys), max(xs), max(ys)
 
 
@@ -134,34 +154,59 @@ class _Reader:
             return default
         return self.table[key]
 
-    def number(self, key: str, default=..., positive: bool = False) -> float:
+    def number(self, key: str, default=..., lo: float = -MAX_COORD_M, hi: float = MAX_COORD_M) -> float:
+        """A number in [lo, hi]."""
         v = self.get(key, default)
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise self.fail(key, f"{v!r} is not a finite number")
-        if positive and v <= 0:
-            raise self.fail(key, f"{v} must be positive")
+            raise self.fail(key, f"{show(v)} is not a finite number")
+        if not lo <= v <= hi:
+            raise self.fail(key, f"{show(v)} is outside {lo:g} to {hi:g}")
         return float(v)
 
-    def vector(self, key: str, n: int, default=...) -> tuple[float, ...]:
+    def size(self, key: str, default=...) -> float:
+        return self.number(key, default, MIN_SIZE_M, MAX_SIZE_M)
+
+    def vector(self, key: str, n: int, default=..., lo: float = -MAX_COORD_M, hi: float = MAX_COORD_M) -> tuple[float, ...]:
+        """n numbers in [lo, hi] (default: coordinates)."""
         v = self.get(key, default)
         if (
             not isinstance(v, list)
             or len(v) != n
             or any(isinstance(e, bool) or not isinstance(e, int | float) or not math.isfinite(e) for e in v)
         ):
-            raise self.fail(key, f"{v!r} is not a list of {n} finite numbers")
+            raise self.fail(key, f"{show(v) if not isinstance(v, list) else _show_list(v)} is not a list of {n} finite numbers")
+        for e in v:
+            if not lo <= e <= hi:
+                raise self.fail(key, f"{show(e)} is outside {lo:g} to {hi:g}")
         return tuple(float(e) for e in v)
+
+    def pose(self, key: str) -> tuple[float, float, float]:
+        """x, y and a heading in radians."""
+        x, y, h = self.vector(key, 3)
+        if not -MAX_ANGLE_RAD <= h <= MAX_ANGLE_RAD:
+            raise self.fail(key, f"heading {show(h)} is outside {-MAX_ANGLE_RAD:g} to {MAX_ANGLE_RAD:g} (radians)")
+        return x, y, h
+
+    def text(self, key: str, default=..., limit: int = MAX_TEXT) -> str:
+        v = self.get(key, default)
+        if not isinstance(v, str):
+            raise self.fail(key, f"{show(v)} is not a string")
+        if len(v) > limit:
+            raise self.fail(key, f"{len(v)} characters is above the limit of {limit}")
+        return v
 
     def colour(self, default: Colour) -> Colour:
         v = self.get("colour", list(default))
-        if not isinstance(v, list) or len(v) != 3 or any(not isinstance(e, int) or not 0 <= e <= 255 for e in v):
-            raise self.fail("colour", f"{v!r} is not [r, g, b] with integers 0-255")
+        if not isinstance(v, list) or len(v) != 3 or any(type(e) is not int or not 0 <= e <= 255 for e in v):
+            raise self.fail("colour", f"{show(v) if not isinstance(v, list) else _show_list(v)} is not [r, g, b] with integers 0-255")
         return tuple(v)
 
-    def tables(self, key: str, required: bool = True) -> list[_Reader]:
+    def tables(self, key: str, required: bool = True, limit: int = MAX_ITEMS) -> list[_Reader]:
         v = self.get(key, ... if required else [])
         if not isinstance(v, list) or any(not isinstance(e, dict) for e in v):
             raise self.fail(key, "must be an array of tables ([[" + key + "]])")
+        if len(v) > limit:  # refused before any of them is checked
+            raise self.fail(key, f"{len(v)} entries is above the limit of {limit}")
         return [_Reader(self.source, e, f"{key}[{i}]") for i, e in enumerate(v)]
 
     def sub(self, key: str) -> _Reader:
@@ -179,7 +224,11 @@ class _Reader:
     def done(self) -> None:
         unknown = sorted(set(self.table) - self.seen)
         if unknown:
-            raise self.fail(unknown[0], "unknown key")
+            raise self.fail(show(unknown[0])[1:-1], "unknown key")
+
+
+def _show_list(v: list) -> str:
+    return "[" + ", ".join(show(e) for e in v[:4]) + (", ...]" if len(v) > 4 else "]")
 
 
 def resolve(name_or_path: str | Path) -> Path:
@@ -197,15 +246,17 @@ def resolve(name_or_path: str | Path) -> Path:
 
 
 def load_world(name_or_path: str | Path | World) -> World:
-    """Load and check a world; a bad file raises UserError naming the problem."""
+    """Load and check a world; a bad file (also a directory, a FIFO, one too large or too deep) raises
+    UserError naming the problem."""
     if isinstance(name_or_path, World):
         return name_or_path
     path = resolve(name_or_path)
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise UserError(f"{path}: not valid TOML: {err}") from None
-    return parse_world(doc, str(path))
+    return parse_world(load_toml(path, MAX_BYTES), str(path))
+
+
+def world_from_text(text: str, source: str = "<world>") -> World:
+    """A World from the text of a world file (e.g. sent to a cluster worker), checked like a file."""
+    return parse_world(parse_toml(text.encode("utf-8"), source), source)
 
 
 def world_spec(world: str) -> tuple[str, str, str | None]:
@@ -220,21 +271,21 @@ def world_spec(world: str) -> tuple[str, str, str | None]:
 def parse_world(doc: dict, source: str = "<world>") -> World:
     """A World from an already-parsed TOML document; source names it in error messages."""
     top = _Reader(source, doc, "")
-    name = top.get("name")
-    if not isinstance(name, str) or not name:
-        raise top.fail("name", "must be a non-empty string")
-    description = top.get("description", "")
+    name = top.text("name", limit=MAX_NAME)
+    if not _NAME.fullmatch(name):
+        raise top.fail("name", f"{show(name)}: use letters, digits, '.', '_' and '-', starting with a letter or digit")
+    description = top.text("description", "")
     criteria = top.get("criteria", "world1")
     if criteria not in ("world1", "world2"):
-        raise top.fail("criteria", f"{criteria!r} is not world1 or world2 (the columns of Table 3)")
-    start = top.vector("start", 3)
+        raise top.fail("criteria", f"{show(criteria)} is not world1 or world2 (the columns of Table 3)")
+    start = top.pose("start")
 
     rooms = []
-    for r in top.tables("rooms"):
+    for r in top.tables("rooms", limit=MAX_ROOMS):
         area = r.vector("area", 4)
         if area[0] >= area[2] or area[1] >= area[3]:
             raise r.fail("area", "must be [xmin, ymin, xmax, ymax] with xmin < xmax and ymin < ymax")
-        room = Room(str(r.get("name", f"room {len(rooms) + 1}")), area, r.vector("reposition", 2, list(_centre(area))))
+        room = Room(r.text("name", f"room {len(rooms) + 1}"), area, r.vector("reposition", 2, list(_centre(area))))
         if not room.contains(*room.reposition):
             raise r.fail("reposition", "is not inside the room's area")
         r.done()
@@ -243,19 +294,18 @@ def parse_world(doc: dict, source: str = "<world>") -> World:
         raise top.fail("rooms", "needs at least one room")
 
     def wall(r: _Reader, colour: Colour) -> Wall:
-        w = Wall(r.segment(), r.number("thickness", WALL_THICKNESS, positive=True),
-                 r.number("height", SOLID_HEIGHT, positive=True), r.colour(colour))
+        w = Wall(r.segment(), r.size("thickness", WALL_THICKNESS), r.size("height", SOLID_HEIGHT), r.colour(colour))
         r.done()
         return w
 
     walls = [wall(r, WALL_COLOUR) for r in top.tables("walls")]
-    doors = [wall(r, DOOR_COLOUR) for r in top.tables("doors", required=len(rooms) > 1)]
+    doors = [wall(r, DOOR_COLOUR) for r in top.tables("doors", required=len(rooms) > 1, limit=MAX_ROOMS)]
     if len(doors) != len(rooms) - 1:
         raise top.fail("doors", f"{len(doors)} doors for {len(rooms)} rooms; door k joins rooms k and k+1")
 
     markers = []
     for r in top.tables("markers", required=False):
-        z = r.vector("z", 2, [0.0, SOLID_HEIGHT])
+        z = r.vector("z", 2, [0.0, SOLID_HEIGHT], lo=0.0, hi=MAX_SIZE_M)
         if not 0 <= z[0] < z[1]:
             raise r.fail("z", "must be [bottom, top] with 0 <= bottom < top")
         markers.append(Marker(r.segment(), z, r.colour(MARKER_COLOUR)))
@@ -265,19 +315,16 @@ def parse_world(doc: dict, source: str = "<world>") -> World:
     for r in top.tables("obstacles", required=False):
         shape = r.get("shape", "box")
         centre = r.vector("center", 2)
-        height = r.number("height", SOLID_HEIGHT, positive=True)
-        yaw = r.number("yaw", 0.0)
+        height = r.size("height", SOLID_HEIGHT)
+        yaw = r.number("yaw", 0.0, -MAX_ANGLE_RAD, MAX_ANGLE_RAD)
         colour = r.colour(OBSTACLE_COLOUR)
         if shape == "box":
-            size = r.vector("size", 2)
-            if min(size) <= 0:
-                raise r.fail("size", "must be positive")
+            size = r.vector("size", 2, lo=MIN_SIZE_M, hi=MAX_SIZE_M)
             obstacles.append(Obstacle("box", centre, size=size, yaw=yaw, height=height, colour=colour))
         elif shape == "cylinder":
-            obstacles.append(Obstacle("cylinder", centre, radius=r.number("radius", positive=True),
-                                      height=height, colour=colour))
+            obstacles.append(Obstacle("cylinder", centre, radius=r.size("radius"), height=height, colour=colour))
         else:
-            raise r.fail("shape", f"{shape!r} is not box or cylinder")
+            raise r.fail("shape", f"{show(shape)} is not box or cylinder")
         r.done()
 
     finish_reader = top.sub("finish")
@@ -285,12 +332,15 @@ def parse_world(doc: dict, source: str = "<world>") -> World:
     finish_reader.done()
 
     dummies = []
-    for r in top.tables("dummies", required=False):
-        dummies.append(Dummy(r.vector("start", 3), r.number("speed", DUMMY_SPEED, positive=True)))
+    for r in top.tables("dummies", required=False, limit=MAX_DUMMIES):
+        speed = r.number("speed", DUMMY_SPEED, 0.0, MAX_WHEEL_SPEED)
+        if speed <= 0:
+            raise r.fail("speed", f"{show(speed)} must be positive")
+        dummies.append(Dummy(r.pose("start"), speed))
         r.done()
     top.done()
 
-    world = World(name, str(description), start, tuple(rooms), tuple(walls), tuple(doors), tuple(markers),
+    world = World(name, description, start, tuple(rooms), tuple(walls), tuple(doors), tuple(markers),
                   tuple(obstacles), finish, tuple(dummies), criteria, source)
     if world.room_of(start[0], start[1]) != 0:
         raise top.fail("start", f"({start[0]}, {start[1]}) is not inside the first room")

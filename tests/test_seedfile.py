@@ -262,7 +262,7 @@ def test_validate_good_bad_and_missing_files(tmp_path):
     result = validate(good, missing, tmp_path)
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert result.stdout.splitlines() == [
-        f"{good}: ok", f"{missing}: cannot read: No such file or directory", f"{tmp_path}: not a regular file"]
+        f"{good}: ok", f"{missing}: cannot read: No such file or directory", f"{tmp_path}: not a regular file (a directory)"]
 
 
 def test_example_validates_and_says_it_is_random():
