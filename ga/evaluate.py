@@ -12,7 +12,10 @@ sent with the task, so workers need seedtool installed but not the run's files.
 from __future__ import annotations
 
 import multiprocessing
+import multiprocessing.connection
+import os
 import signal
+import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -26,6 +29,8 @@ from seeds.loop import run
 
 SCHEDULER_TIMEOUT_S = 30  # how long to keep trying to reach a Dask scheduler before giving up
 START_METHOD = "forkserver"  # pybullet is not fork-safe once a client exists; forkserver forks a clean server
+MAX_WORKERS = 256  # our choice: local worker processes at most (each holds a simulator, ~90 MB)
+ORPHAN_EXIT = 3  # a worker's exit status when it ends because its parent died
 
 
 @dataclass(frozen=True)
@@ -77,9 +82,28 @@ def _make_robot(world: str):
     return SimRobot(world, seed=0)
 
 
+def exit_with_parent() -> None:
+    """In a pool worker: exit at once when the process that started the pool dies, even by SIGKILL.
+
+    A forkserver worker is the forkserver's child, and the forkserver lives as long as any worker, so
+    neither PR_SET_PDEATHSIG nor the pool's own queues end it: left alone it finishes its queued
+    tasks and then waits forever. multiprocessing's parent sentinel (a pipe end whose other end only
+    the parent holds) becomes readable when the parent is gone, on every platform and start method."""
+    parent = multiprocessing.parent_process()
+    if parent is None:
+        return
+
+    def watch() -> None:
+        multiprocessing.connection.wait([parent.sentinel])
+        os._exit(ORPHAN_EXIT)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 def _init_worker(world: str) -> None:
     global _ROBOT
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and shuts the pool down
+    exit_with_parent()
     _ROBOT = _make_robot(world)
 
 
@@ -93,12 +117,10 @@ _CLUSTER_ROBOTS: dict = {}  # on a Dask worker: one simulator per world text
 def _cluster_work(world: str, world_toml: str, task: dict) -> dict:
     robot = _CLUSTER_ROBOTS.get(world_toml)
     if robot is None:
-        import tomllib
-
         from sim.robot import SimRobot
-        from sim.world import parse_world
+        from sim.world import world_from_text
 
-        robot = _CLUSTER_ROBOTS[world_toml] = SimRobot(parse_world(tomllib.loads(world_toml), world), seed=0)
+        robot = _CLUSTER_ROBOTS[world_toml] = SimRobot(world_from_text(world_toml, world), seed=0)
     return evaluate(robot, task)
 
 
@@ -152,7 +174,8 @@ class Evaluator:
 
     def _dask(self):
         if self._client is None:
-            from sim.world import resolve
+            from seeds.files import read_bounded
+            from sim.world import MAX_BYTES, resolve
 
             try:
                 from distributed import Client
@@ -162,7 +185,7 @@ class Evaluator:
                 self._client = Client(self.scheduler, timeout=f"{SCHEDULER_TIMEOUT_S}s")
             except OSError as err:
                 raise UserError(f"--scheduler {self.scheduler}: cannot reach the Dask scheduler ({err})") from None
-            self._world_toml = resolve(self.world).read_text(encoding="utf-8")
+            self._world_toml = read_bounded(resolve(self.world), MAX_BYTES).decode("utf-8")
         return self._client, self._world_toml
 
     def close(self, abort: bool = False) -> None:

@@ -21,6 +21,7 @@ from seeds.metrics import GROUP_SIZE
 MIN_SINGLE = 5  # section 4.2: "x is the number of robots in the population (x >= 5)"
 MIN_PER_POPULATION = 2  # our choice: two *different* parents (section 4.3) need two robots
 FINAL_FIVE = GROUP_SIZE  # section 4.2: "The five fittest robots in the population are selected"
+MAX_ROBOTS = 1000  # our choice: robots per generation, all populations together (the paper's largest scheme has 50)
 
 Genome = tuple[Behaviour | None, ...]  # B_j, j = 0..7
 
@@ -41,22 +42,28 @@ PAPER_SCHEMES = ("single-25", "single-40", "single-50", "5x5", "5x8", "5x10")  #
 
 
 def parse_scheme(text: str) -> Scheme:
-    """'single-X' (X >= 5) or 'KxX' (K >= 5 populations of X >= 2 robots)."""
-    single = re.fullmatch(r"single-(\d+)", text.strip())
-    multi = re.fullmatch(r"(\d+)x(\d+)", text.strip())
+    """'single-X' (X >= 5) or 'KxX' (K >= 5 populations of X >= 2 robots), at most MAX_ROBOTS robots."""
+    shown = repr(text) if not text.strip() else text if len(text) <= 40 else text[:40] + "..."
+    single = re.fullmatch(r"single-(\d{1,9})", text.strip())
+    multi = re.fullmatch(r"(\d{1,9})x(\d{1,9})", text.strip())
     if single:
         scheme = Scheme(1, int(single.group(1)))
         if scheme.size < MIN_SINGLE:
-            raise UserError(f"--scheme {text}: a single population needs at least {MIN_SINGLE} robots")
-        return scheme
-    if multi:
+            raise UserError(f"--scheme {shown}: a single population needs at least {MIN_SINGLE} robots")
+    elif multi:
         scheme = Scheme(int(multi.group(1)), int(multi.group(2)))
         if scheme.populations < FINAL_FIVE:
-            raise UserError(f"--scheme {text}: need at least {FINAL_FIVE} populations (one antibody each of the final five)")
+            raise UserError(f"--scheme {shown}: need at least {FINAL_FIVE} populations (one antibody each of the final five)")
         if scheme.size < MIN_PER_POPULATION:
-            raise UserError(f"--scheme {text}: each population needs at least {MIN_PER_POPULATION} robots")
-        return scheme
-    raise UserError(f"--scheme {text}: unknown scheme; expected single-X or KxX, e.g. {', '.join(PAPER_SCHEMES)}")
+            raise UserError(f"--scheme {shown}: each population needs at least {MIN_PER_POPULATION} robots")
+    elif re.fullmatch(r"single-\d+|\d+x\d+", text.strip()):
+        raise UserError(f"--scheme {shown}: more than {MAX_ROBOTS} robots per generation")
+    else:
+        raise UserError(f"--scheme {shown}: unknown scheme; expected single-X or KxX, e.g. {', '.join(PAPER_SCHEMES)}")
+    if scheme.populations * scheme.size > MAX_ROBOTS:
+        raise UserError(f"--scheme {shown}: {scheme.populations * scheme.size} robots per generation is above "
+                        f"the limit of {MAX_ROBOTS}")
+    return scheme
 
 
 def relative_fitness(t: Sequence[float], c: Sequence[float]) -> np.ndarray:

@@ -17,12 +17,13 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import math
 import os
 import platform
 import signal
 import time
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from datetime import datetime, timezone
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -35,12 +36,13 @@ from ga.population import (
     FINAL_FIVE, TABLE_3, Criteria, Genome, closest_criterion, criterion_met, empty_genome, fittest,
     genome_from_plain, genome_to_plain, max_generations, parse_scheme, relative_fitness,
 )
-from seeds import __version__, seedfile
+from seeds import MAX_SEED, __version__, seedfile
 from seeds.antigens import N_ANTIGENS
 from seeds.behaviours import random_behaviour
 from seeds.errors import UserError
-from seeds.files import write_atomic
+from seeds.files import FileRefused, load_json, reason, show, write_atomic
 from seeds.metrics import SIGMA_S, SIGMA_T, diversity, quality
+from sim.world import load_world
 
 MANIFEST = "manifest.json"
 EVENTS = "events.jsonl"
@@ -50,6 +52,9 @@ SEED_TWIN = "seeds.seed.msgpack"
 PLOT = "fitness.png"
 CHECKPOINT_FORMAT = "seedtool.ga-checkpoint"
 CHECKPOINT_VERSION = 1
+STATUSES = ("running", "done", "interrupted")
+MAX_MANIFEST_BYTES = 1 << 20  # our choice: a manifest is ~2 KiB
+MAX_CHECKPOINT_BYTES = 64 << 20  # our choice: the largest scheme's checkpoint (MAX_ROBOTS) is a few MiB
 
 
 @dataclass(frozen=True)
@@ -142,20 +147,55 @@ def _now() -> str:
 
 
 def read_manifest(run_dir: Path) -> dict:
+    """The run's manifest, refused (UserError) unless it has the shape and values a run needs."""
     path = run_dir / MANIFEST
     if not run_dir.is_dir():
         raise UserError(f"{run_dir}: no such run directory")
     if not path.is_file():
         raise UserError(f"{run_dir}: not a run directory (no {MANIFEST})")
     try:
-        manifest = json.loads(path.read_text())
-        config = RunConfig(**manifest["config"])
-        parse_scheme(config.scheme)
-        if config.criteria not in TABLE_3:
-            raise ValueError(f"unknown criteria {config.criteria!r}")
-    except (OSError, ValueError, KeyError, TypeError) as err:
-        raise UserError(f"{path}: damaged manifest ({err})") from None
+        manifest = load_json(path, MAX_MANIFEST_BYTES)
+    except FileRefused as err:
+        raise UserError(f"{path}: damaged manifest ({err.problem})") from None
+    problem = _manifest_problem(manifest)
+    if problem:
+        raise UserError(f"{path}: damaged manifest ({problem})")
     return manifest
+
+
+def _manifest_problem(manifest) -> str | None:
+    if not isinstance(manifest, dict):
+        return f"{show(manifest)} is not an object"
+    for key, kind in (("status", str), ("config", dict), ("resumed", list), ("run_id", str), ("command", str)):
+        if not isinstance(manifest.get(key), kind):
+            return f"{key}: {show(manifest.get(key)) if key in manifest else 'missing'}"
+    if manifest["status"] not in STATUSES:
+        return f"status {show(manifest['status'])} is not one of {', '.join(STATUSES)}"
+    return _config_problem(manifest["config"])
+
+
+def _config_problem(config) -> str | None:
+    """Why a plain run configuration is not one this seedtool can run, or None."""
+    if not isinstance(config, dict):
+        return f"config: {show(config)} is not an object"
+    names = [f.name for f in fields(RunConfig)]
+    if sorted(config) != sorted(names):
+        return f"config: expected the keys {', '.join(names)}"
+    for key in ("world", "world_name", "scheme", "criteria"):
+        if not isinstance(config[key], str) or not config[key]:
+            return f"config.{key}: {show(config[key])} is not a non-empty string"
+    seed, cap = config["seed"], config["generations"]
+    if type(seed) is not int or not 0 <= seed <= MAX_SEED:
+        return f"config.seed: {show(seed)} is not an integer 0-{MAX_SEED}"
+    if cap is not None and (type(cap) is not int or cap < 1):
+        return f"config.generations: {show(cap)} is not null or an integer >= 1"
+    if config["criteria"] not in TABLE_3:
+        return f"config.criteria: {show(config['criteria'])} is not one of {', '.join(TABLE_3)}"
+    try:
+        parse_scheme(config["scheme"])
+    except UserError as err:
+        return f"config.scheme: {err}"
+    return None
 
 
 def config_of(manifest: dict) -> RunConfig:
@@ -173,29 +213,59 @@ def save_checkpoint(run_dir: Path, config: RunConfig, gen: Generation, rng_state
 
 
 def load_checkpoint(run_dir: Path, config: RunConfig) -> tuple[Generation, dict, list[dict]] | None:
-    """The last checkpoint, or None if the run was stopped before its first generation was evaluated."""
+    """The last checkpoint, or None if the run was stopped before its first generation was evaluated;
+    UserError if it is damaged in any way (its digest only catches accidents, so the shape is checked too)."""
     path = run_dir / CHECKPOINT
-    if not path.exists():
+    if not path.exists() and not path.is_symlink():
         return None
     try:
-        doc = json.loads(path.read_text())
-        if doc.get("format") != CHECKPOINT_FORMAT or doc.get("version") != CHECKPOINT_VERSION:
+        doc = load_json(path, MAX_CHECKPOINT_BYTES)
+        if not isinstance(doc, dict) or doc.get("format") != CHECKPOINT_FORMAT or doc.get("version") != CHECKPOINT_VERSION:
             raise ValueError("not a seedtool GA checkpoint of version 1")
         body = {k: doc[k] for k in ("config", "generation", "rng", "history")}
         if doc.get("digest") != _digest(body):
             raise ValueError("its digest does not match its content")
-        if RunConfig(**body["config"]) != config:
+        if _config_problem(body["config"]) or RunConfig(**body["config"]) != config:
             raise ValueError(f"it belongs to another run configuration than {MANIFEST}")
         gen = Generation.from_plain(body["generation"])
-        scheme = parse_scheme(config.scheme)
-        if len(gen.genomes) != scheme.populations or any(len(p) != scheme.size for p in gen.genomes):
-            raise ValueError(f"its populations do not match scheme {config.scheme}")
-        if len(body["history"]) != gen.n + 1:
+        _check_generation(gen, parse_scheme(config.scheme), max_generations(config.generations))
+        history = body["history"]
+        if not isinstance(history, list) or len(history) != gen.n + 1:
             raise ValueError("its history does not match its generation")
+        for k, record in enumerate(history):
+            _check_record(record, k)
         np.random.default_rng().bit_generator.state = body["rng"]  # validates the state
-    except (OSError, ValueError, KeyError, TypeError, IndexError) as err:
-        raise UserError(f"{path}: damaged checkpoint ({err})") from None
-    return gen, body["rng"], body["history"]
+    except FileRefused as err:
+        raise UserError(f"{path}: damaged checkpoint ({err.problem})") from None
+    except (ValueError, KeyError, TypeError, IndexError, AttributeError) as err:
+        raise UserError(f"{path}: damaged checkpoint ({type(err).__name__}: {str(err)[:120]})") from None
+    return gen, body["rng"], history
+
+
+def _check_generation(gen: Generation, scheme, total: int) -> None:
+    if not 0 <= gen.n < total:
+        raise ValueError(f"generation {gen.n} is outside 0-{total - 1}")
+    shape = (scheme.populations, scheme.size)
+    for name, rows in (("genomes", gen.genomes), ("L", gen.L), ("t", gen.t), ("c", gen.c)):
+        if len(rows) != shape[0] or any(len(row) != shape[1] for row in rows):
+            raise ValueError(f"its {name} do not match scheme {scheme.name}")
+    for pop, Ls in zip(gen.genomes, gen.L):
+        for genome, L in zip(pop, Ls):
+            if len(L) != N_ANTIGENS or any(b is not None and b.problems() for b in genome):
+                raise ValueError("it holds a behaviour outside Table 2")
+    if not all(math.isfinite(v) and v > 0 for row in gen.t for v in row) or any(v < 0 for row in gen.c for v in row):
+        raise ValueError("it holds times or collisions no run can give")
+
+
+def _check_record(record, k: int) -> None:
+    if not isinstance(record, dict) or record.get("generation") != k:
+        raise ValueError(f"history[{k}] is not the record of generation {k}")
+    for key in ("t_n", "c_n", "f_n", "wall_s"):
+        value = record.get(key)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"history[{k}].{key} is not a number")
+    if record.get("criterion") not in (None, 1, 2, 3, 4):
+        raise ValueError(f"history[{k}].criterion is not null or 1-4")
 
 
 def plot_fitness(path: Path, history: list[dict], title: str, crit: Criteria | None = None) -> None:
@@ -343,11 +413,13 @@ def _sigterm_as_interrupt():
 
 
 def new_run(run_dir: Path, config: RunConfig, command: str) -> dict:
-    """Create the run directory and its manifest."""
+    """Create the run directory and its manifest; UserError if the directory is taken or cannot be written."""
+    problem = _config_problem(asdict(config))
+    if problem:
+        raise UserError(problem.replace("config.", "--", 1))
     if run_dir.exists() and (not run_dir.is_dir() or any(run_dir.iterdir())):
         what = "holds a run" if (run_dir / MANIFEST).exists() else "exists and is not empty"
         raise UserError(f"--out {run_dir}: {what}; resume it with --resume {run_dir} or choose another --out")
-    run_dir.mkdir(parents=True, exist_ok=True)
     started = _now()
     manifest = {
         "tool": "seedtool evolve",
@@ -363,7 +435,11 @@ def new_run(run_dir: Path, config: RunConfig, command: str) -> dict:
         "resumed": [],
         "result": None,
     }
-    write_manifest(run_dir, manifest)
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        write_manifest(run_dir, manifest)
+    except OSError as err:
+        raise UserError(f"--out {run_dir}: cannot write the run directory ({reason(err)})") from None
     return manifest
 
 
@@ -375,17 +451,18 @@ def evolve(run_dir: Path, workers: int, *, resume: bool = False, command: str = 
     config = config_of(manifest)
     scheme = parse_scheme(config.scheme)
     crit = config.criteria_table
+    if resume and manifest["status"] == "done" and (run_dir / SEED_FILE).exists():
+        if display:
+            print(f"{run_dir}: already finished; its seed file is {run_dir / SEED_FILE}", flush=True)
+        return seedfile.load(run_dir / SEED_FILE)
+    state = load_checkpoint(run_dir, config)  # every refusal comes before the run directory is touched
+    load_world(config.world)
     if resume:
-        if manifest["status"] == "done" and (run_dir / SEED_FILE).exists():
-            if display:
-                print(f"{run_dir}: already finished; its seed file is {run_dir / SEED_FILE}", flush=True)
-            return seedfile.load(run_dir / SEED_FILE)
         manifest["resumed"].append({"at": _now(), "command": command})
     manifest["status"] = "running"
     write_manifest(run_dir, manifest)
 
     rng = np.random.default_rng(np.random.SeedSequence(config.seed))
-    state = load_checkpoint(run_dir, config)
     history: list[dict] = []
     gen: Generation | None = None
     if state is not None:
@@ -420,8 +497,9 @@ def evolve(run_dir: Path, workers: int, *, resume: bool = False, command: str = 
                 with open(run_dir / EVENTS, "a") as f:
                     f.write(json.dumps(record) + "\n")
                 view.generation(record, wall, sim_s)
-    except KeyboardInterrupt:
-        view.note(f"interrupted; continue with: seedtool evolve --resume {run_dir}")
+    except BaseException as err:  # Ctrl-C, SIGTERM, a lost scheduler: the run stays resumable
+        what = "interrupted" if isinstance(err, KeyboardInterrupt) else f"stopped ({type(err).__name__})"
+        view.note(f"{what}; continue with: seedtool evolve --resume {run_dir}")
         manifest["status"] = "interrupted"
         manifest["ended"] = _now()
         write_manifest(run_dir, manifest)

@@ -7,3 +7,5 @@ try:
     __version__ = version("seedtool")
 except PackageNotFoundError:  # running from a source tree that was never installed
     __version__ = "0+unknown"
+
+MAX_SEED = (1 << 63) - 1  # every --seed: a seed file stores it as a signed 64-bit integer (docs/seedfile.md)

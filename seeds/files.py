@@ -5,7 +5,7 @@
 Reading a user file never blocks and never runs away: `read_bounded` refuses anything but a regular
 file (a directory, a FIFO, a device) without opening it for a blocking read, and refuses a file above
 its size limit unread; `load_toml` and `load_json` then parse it and `check_plain` bounds the parsed
-document's nesting depth and integers, so no later code meets a RecursionError or an OverflowError.
+document's nesting depth and numbers, so no later code meets a RecursionError or an OverflowError.
 Every refusal is a UserError "<path>: <problem>" (`FileRefused`, with the problem alone in `.problem`).
 """
 
@@ -109,9 +109,9 @@ def show(value: Any) -> str:
     return f"a {type(value).__name__}"
 
 
-def check_plain(doc: Any, source: str, max_depth: int = MAX_DEPTH, finite: bool = False) -> Any:
-    """doc, after refusing (FileRefused) nesting deeper than max_depth, integers outside 64 bits and,
-    with finite, floats that are not finite.
+def check_plain(doc: Any, source: str, max_depth: int = MAX_DEPTH, *, int64: bool = True, finite: bool = False) -> Any:
+    """doc, after refusing (FileRefused) nesting deeper than max_depth, with int64 integers outside
+    64 bits, with finite floats that are not finite.
 
     Walks without recursion, so a document of any shape is checked in bounded stack."""
     stack: list[tuple[Any, str, int]] = [(doc, "", 0)]
@@ -128,7 +128,7 @@ def check_plain(doc: Any, source: str, max_depth: int = MAX_DEPTH, finite: bool 
                 else:
                     here = f"{where}[{key}]"
                 stack.append((item, here, depth + 1))
-        elif isinstance(value, int) and not isinstance(value, bool) and not -INT_BOUND <= value < INT_BOUND:
+        elif int64 and isinstance(value, int) and not isinstance(value, bool) and not -INT_BOUND <= value < INT_BOUND:
             raise FileRefused(source, f"{where or 'top level'}: {show(value)} is outside the 64-bit integers")
         elif finite and isinstance(value, float) and not math.isfinite(value):
             raise FileRefused(source, f"{where or 'top level'}: {value} is not a finite number")
@@ -177,7 +177,9 @@ def parse_json(data: bytes, source: str, max_depth: int = MAX_DEPTH) -> Any:
         raise FileRefused(source, f"nested deeper than {max_depth} levels") from None
     except ValueError as err:
         raise FileRefused(source, f"not valid JSON: {str(err).split(':')[0][:_SHOW_CHARS]}") from None
-    return check_plain(doc, source, max_depth, finite=True)  # an overflowing literal such as 1e999 is inf
+    # JSON integers have no width (a generator's state holds 128-bit ones; Python's own digit limit
+    # bounds them); an overflowing literal such as 1e999 parses as inf
+    return check_plain(doc, source, max_depth, int64=False, finite=True)
 
 
 def load_json(path: str | os.PathLike, max_bytes: int, max_depth: int = MAX_DEPTH) -> Any:

@@ -23,7 +23,7 @@ from typing import Any, Literal
 import msgpack
 import numpy as np
 
-from seeds import __version__
+from seeds import MAX_SEED, __version__
 from seeds.antigens import ANTIGEN_NAMES, N_ANTIGENS, Antigen
 from seeds.behaviours import ATTRIBUTES, LIMITS, Behaviour, BehaviourType, Side, random_behaviour
 from seeds.errors import UserError
@@ -336,7 +336,7 @@ class _Checker:
         got = {
             "world": lambda v, q: self.str_(v, q, nonempty=True),
             "scheme": lambda v, q: self.str_(v, q, nonempty=True),
-            "seed": lambda v, q: self.int_(v, q, lo=0),
+            "seed": lambda v, q: self.int_(v, q, lo=0, hi=MAX_SEED),
             "generations": lambda v, q: self.int_(v, q, lo=0),
             "criterion": lambda v, q: None if v is None else self.int_(v, q, lo=1, hi=N_CRITERIA),
             "tool_version": lambda v, q: self.str_(v, q, nonempty=True),

@@ -73,8 +73,15 @@ def main() -> None:
         print("seedtool: interrupted", file=sys.stderr)
         sys.exit(130)
     except Exception as err:
-        # Usage errors (unknown option, missing argument) come from the click that typer bundles.
+        # Usage errors (unknown option, missing argument, a value out of range) come from the click
+        # that typer bundles: one line like every other user error, help asked for as it comes.
         if callable(getattr(err, "show", None)) and isinstance(getattr(err, "exit_code", None), int):
-            err.show()
+            ctx = getattr(err, "ctx", None)
+            if not callable(getattr(err, "format_message", None)) or type(err).__name__ == "NoArgsIsHelpError":
+                err.show()
+            else:
+                where = ctx.command_path if ctx is not None else "seedtool"
+                message = " ".join(err.format_message().split())
+                print(f"seedtool: error: {message} (see {where} --help)", file=sys.stderr)
             sys.exit(err.exit_code)
         raise

@@ -9,7 +9,9 @@ from pathlib import Path
 
 import typer
 
+from seeds import MAX_SEED
 from seeds.errors import UserError
+from seeds.files import reason
 
 DEFAULT_WORLD = "world1"
 DEFAULT_SCHEME = "5x5"
@@ -20,7 +22,7 @@ FORMATS = ("json", "msgpack")
 def evolve(
     world: str = typer.Option(None, "--world", help=f"World name (world1, world2) or a .toml world file (default: {DEFAULT_WORLD})."),
     scheme: str = typer.Option(None, "--scheme", help=f"single-X (X >= 5) or KxX (K >= 5 populations of X) (default: {DEFAULT_SCHEME})."),
-    seed: int = typer.Option(None, "--seed", min=0, help=f"Seed of every random draw of the run (default: {DEFAULT_SEED})."),
+    seed: int = typer.Option(None, "--seed", min=0, max=MAX_SEED, help=f"Seed of every random draw of the run (default: {DEFAULT_SEED})."),
     workers: int = typer.Option(None, "--workers", min=1, help="Local worker processes (default: the number of CPUs); 1 runs in-process."),
     out: Path = typer.Option(None, "--out", help="Run directory (default: runs/<world>-<scheme>-s<seed>)."),
     generations: int = typer.Option(None, "--generations", min=1, help="Cap on the generations evaluated; a capped run still exports its five fittest."),
@@ -32,11 +34,16 @@ def evolve(
     """Run the long-term phase: the paper's GA in the pybullet sim (sections 4.2, 4.3, 5); writes a run
     directory ending in a seed file."""
     from ga import run as garun
+    from ga.evaluate import MAX_WORKERS
     from ga.population import criteria_column, parse_scheme
     from sim.world import world_spec
 
-    n_workers = workers or os.cpu_count() or 1
+    if workers is not None and workers > MAX_WORKERS:
+        raise UserError(f"--workers {workers}: at most {MAX_WORKERS} local worker processes")
+    n_workers = workers or min(os.cpu_count() or 1, MAX_WORKERS)
     command = "seedtool " + shlex.join(sys.argv[1:])
+    if scheduler is not None and not scheduler.strip():
+        raise UserError("--scheduler '': expected a Dask scheduler address, e.g. tcp://host:8786")
     if resume is not None:
         given = [name for name, v in (("--world", world), ("--scheme", scheme), ("--seed", seed), ("--out", out),
                                       ("--generations", generations), ("--criteria", criteria)) if v is not None]
@@ -44,8 +51,8 @@ def evolve(
             raise UserError(f"--resume {resume}: the run keeps its own configuration; drop {', '.join(given)}")
         garun.evolve(resume, n_workers, resume=True, command=command, display=not quiet, scheduler=scheduler)
         return
-    scheme_obj = parse_scheme(scheme or DEFAULT_SCHEME)
-    spec, name, declared = world_spec(world or DEFAULT_WORLD)
+    scheme_obj = parse_scheme(DEFAULT_SCHEME if scheme is None else scheme)
+    spec, name, declared = world_spec(DEFAULT_WORLD if world is None else world)
     seed = DEFAULT_SEED if seed is None else seed
     config = garun.RunConfig(world=spec, world_name=name, scheme=scheme_obj.name, seed=seed,
                              generations=generations, criteria=criteria_column(name, criteria, declared))
@@ -72,5 +79,8 @@ def export(
     elif not output.name.endswith(f".{fmt}"):
         raise UserError(f"-o {output}: a {fmt} seed file must end in .{fmt}")
     sf = finished_seedfile(run)
-    seedfile.save(sf, output, encoding=fmt)
+    try:
+        seedfile.save(sf, output, encoding=fmt)
+    except OSError as err:
+        raise UserError(f"-o {output}: cannot write ({reason(err)})") from None
     typer.echo(f"wrote {output}")

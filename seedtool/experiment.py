@@ -11,12 +11,13 @@ from pathlib import Path
 
 import typer
 
-from seeds import __version__
+from seeds import MAX_SEED, __version__
 from seeds.errors import UserError
 
 app = typer.Typer(no_args_is_help=True, help="The paper's experiments and the immune-network trials.")
 
 DEFAULT_SEED = 0
+MAX_REPEATS = 10_000  # our choice: runs or episodes per scenario, condition or level (the paper's most is 240)
 
 _OUT = "Experiment directory; re-run with the same one to resume (default: runs/experiment-<kind>)."
 _WORKERS = "Units run side by side (local processes or LocalCluster workers) (default: the number of CPUs)."
@@ -31,6 +32,10 @@ def _common(out: Path | None, kind: str, workers: int | None, backend: str, sche
         backend = "dask"
     if backend not in BACKENDS:
         raise UserError(f"--backend {backend}: expected one of {', '.join(BACKENDS)}")
+    from ga.evaluate import MAX_WORKERS
+
+    if workers is not None and workers > MAX_WORKERS:
+        raise UserError(f"--workers {workers}: at most {MAX_WORKERS} local worker processes")
     out = out or Path("runs") / f"experiment-{kind}"
     return Store(out), workers or os.cpu_count() or 1, backend
 
@@ -74,13 +79,13 @@ def _split(text: str | None, default, what: str) -> list[str]:
 @app.command("ga")
 def ga(
     world: str = typer.Option("world1", "--world", help="world1, world2 or a .toml world file."),
-    repeats: int = typer.Option(None, "--repeats", min=0, help="GA runs per scenario (default: 10, section 5.1); 0: only the hand runs."),
+    repeats: int = typer.Option(None, "--repeats", min=0, max=MAX_REPEATS, help="GA runs per scenario (default: 10, section 5.1); 0: only the hand runs."),
     scenarios: str = typer.Option(None, "--scenarios", help="Comma-separated schemes (default: single-25,single-40,single-50,5x5,5x8,5x10)."),
-    hand_runs: int = typer.Option(None, "--hand-runs", min=0, help="Hand-designed controller runs (default: 240, section 5.1)."),
+    hand_runs: int = typer.Option(None, "--hand-runs", min=0, max=MAX_REPEATS, help="Hand-designed controller runs (default: 240, section 5.1)."),
     generations: int = typer.Option(None, "--generations", min=1, help="Cap on each GA run's generations (not the paper's; for quick checks)."),
     out: Path = typer.Option(None, "--out", help=_OUT),
     workers: int = typer.Option(None, "--workers", min=1, help=_WORKERS),
-    seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, help="Seed every run's seed is derived from."),
+    seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, max=MAX_SEED, help="Seed every run's seed is derived from."),
     backend: str = typer.Option("local", "--backend", help=_BACKEND),
     scheduler: str = typer.Option(None, "--scheduler", help=_SCHEDULER),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No line per finished run."),
@@ -118,13 +123,13 @@ def _trial_conditions(given: list[str] | None):
 
 @app.command("ais")
 def ais(
-    repeats: int = typer.Option(None, "--repeats", min=1, help="Episodes per condition and world (default: 20)."),
+    repeats: int = typer.Option(None, "--repeats", min=1, max=MAX_REPEATS, help="Episodes per condition and world (default: 20)."),
     worlds: str = typer.Option(None, "--worlds", help="Comma-separated worlds (default: world1,world2,world3)."),
     seeds: list[str] = typer.Option(None, "--seeds", help="NAME=FILE: run this seed file as seeded-NAME (repeatable) "
                                     "(default: seeds/reference/world1-5x5 and world2-5x5)."),
     out: Path = typer.Option(None, "--out", help=_OUT),
     workers: int = typer.Option(None, "--workers", min=1, help=_WORKERS),
-    seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, help="Seed every episode's seed is derived from."),
+    seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, max=MAX_SEED, help="Seed every episode's seed is derived from."),
     backend: str = typer.Option("local", "--backend", help=_BACKEND),
     scheduler: str = typer.Option(None, "--scheduler", help=_SCHEDULER),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No line per finished episode."),
@@ -144,14 +149,14 @@ def ais(
 
 @app.command("gap")
 def gap(
-    repeats: int = typer.Option(None, "--repeats", min=1, help="Episodes per controller and level (default: 10)."),
+    repeats: int = typer.Option(None, "--repeats", min=1, max=MAX_REPEATS, help="Episodes per controller and level (default: 10)."),
     world: str = typer.Option(None, "--world", help="World (default: world1)."),
     levels: str = typer.Option(None, "--levels", help="Comma-separated perturbation levels (default: all; see docs/experiments.md)."),
     seeds: list[str] = typer.Option(None, "--seeds", help="NAME=FILE: run this seed file as seeded-NAME (repeatable) "
                                     "(default: seeds/reference/world1-5x5 and world2-5x5)."),
     out: Path = typer.Option(None, "--out", help=_OUT),
     workers: int = typer.Option(None, "--workers", min=1, help=_WORKERS),
-    seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, help="Seed every episode's seed is derived from."),
+    seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, max=MAX_SEED, help="Seed every episode's seed is derived from."),
     backend: str = typer.Option("local", "--backend", help=_BACKEND),
     scheduler: str = typer.Option(None, "--scheduler", help=_SCHEDULER),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No line per finished episode."),

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import typer
 
-from seeds import __version__
+from seeds import MAX_SEED, __version__
 from seeds.errors import UserError
 from seeds.files import write_atomic
 from seeds.metrics import quality
@@ -101,7 +101,7 @@ def run(
     ablation: Ablation = typer.Option(Ablation.none, "--ablation", help="idiotypic-off: RL only (select by P); "
                                       "frozen: concentrations fixed; unseeded: random antibodies."),
     config: Path = typer.Option(None, "--config", help="TOML file overriding the network constants (docs/runtime.md)."),
-    seed: int = typer.Option(0, "--seed", help="Seed of every random draw (sim noise, wander turns, unseeded antibodies)."),
+    seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED, help="Seed of every random draw (sim noise, wander turns, unseeded antibodies)."),
     gui: bool = typer.Option(False, "--gui", help="Show the simulation."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object instead of the summary."),
     max_time: float = typer.Option(None, "--max-time", help="Stop after this many seconds (real robots have no supervisor)."),
@@ -114,8 +114,6 @@ def run(
     from seeds.loop import run as loop_run
     from seedtool.robots import open_robot
 
-    if seed < 0:
-        raise UserError(f"--seed {seed}: must be >= 0")
     if max_time is not None and not max_time > 0:
         raise UserError(f"--max-time {max_time}: must be > 0")
     if controller is ControllerKind.hand and (ablation is not Ablation.none or seeds or config):

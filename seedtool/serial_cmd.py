@@ -8,12 +8,13 @@ import sys
 
 import typer
 
+from seeds import MAX_SEED
 from seeds.errors import UserError
 
 
 def mock_serial(
     world: str = typer.Option("world1", "--world", help="World name or .toml file of the simulated e-puck."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the sim's noise and of the fault draws."),
+    seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED, help="Seed of the sim's noise and of the fault draws."),
     clock: str = typer.Option("realtime", "--clock", help="realtime (a step every 192 ms), xN (N times faster), "
                               "or lockstep (one step per proximity read after the first)."),
     tcp: int = typer.Option(None, "--tcp", help="Listen on 127.0.0.1:PORT (0: any free port) instead of a pty."),
@@ -29,8 +30,6 @@ def mock_serial(
     127.0.0.1; then the supervisor's events as JSON lines."""
     from bridge.mock_serial import Clock, Faults, MockSerial
 
-    if seed < 0:
-        raise UserError(f"--seed {seed}: must be >= 0")
     faults = Faults(drop=drop, garble=garble, truncate=truncate, delay=delay, delay_ms=delay_ms,
                     disconnect_after=disconnect_after)
     parsed = Clock.parse(clock)

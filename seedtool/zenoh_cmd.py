@@ -11,6 +11,7 @@ from pathlib import Path
 
 import typer
 
+from seeds import MAX_SEED
 from seeds.errors import UserError
 from seeds.robot import IR_PERIOD_S
 
@@ -45,8 +46,8 @@ def _serve(robot_spec: str, name: str, zenoh_config: Path | None, listen: list[s
         raise UserError(f"--robot {robot_spec}: already on zenoh; serve a sim:WORLD or serial:PORT robot")
     if kind != "sim" and pace > 0:
         raise UserError(f"--clock {clock}: only a sim robot is paced; a {kind} robot keeps its own time")
-    if seed < 0:
-        raise UserError(f"--seed {seed}: must be >= 0")
+    if not 0 <= seed <= MAX_SEED:
+        raise UserError(f"--seed {seed}: must be 0-{MAX_SEED}")
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="seedtool serve: %(message)s")
     robot = open_robot(robot_spec, seed=seed, gui=gui)
 
