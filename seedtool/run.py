@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from datetime import datetime, timezone
 from enum import Enum
@@ -13,11 +14,13 @@ import typer
 
 from seeds import MAX_SEED, __version__
 from seeds.errors import UserError
-from seeds.files import write_atomic
+from seeds.files import reason
 from seeds.metrics import quality
 from seedtool.robots import ROBOT_HELP
 
 REFERENCE_SCHEME = "5x5"  # the shipped reference seeds: five populations of five (section 5.2, Table 6)
+LOG, PLOT = "steps.jsonl", "trajectory.png"
+MAX_PLOT_POINTS = 20_000  # our choice: the trajectory plot keeps at most this many points (a World 1 run has ~3500)
 
 
 class ControllerKind(str, Enum):
@@ -80,17 +83,82 @@ def make_controller(kind: ControllerKind, ablation: Ablation, seeds: Path | None
     return Network(load(path).antibodies, rng, config, idiotypic=idiotypic, frozen=frozen), path
 
 
-def _plot(robot, path: Path, trajectory: list[tuple[float, float]]) -> bool:
-    world = getattr(robot, "world", None)
-    if world is None or not trajectory:
-        return False
+def _out_folder(out: Path | None) -> Path:
+    """The run's folder, created: an explicit --out that holds a previous run is refused; the default
+    runs/run-<time> gets a -2, -3, ... suffix when another run started in the same second."""
+    if out is not None:
+        taken = [name for name in (LOG, PLOT) if (out / name).exists() or (out / name).is_symlink()]
+        if taken:
+            raise UserError(f"--out {out}: holds a previous run ({taken[0]}); choose another --out")
+        candidates = [out]
+    else:
+        base = Path("runs") / f"run-{datetime.now(timezone.utc):%Y%m%dT%H%M%SZ}"
+        candidates = [base] + [base.with_name(f"{base.name}-{k}") for k in range(2, 100)]
+    for folder in candidates:
+        try:
+            folder.mkdir(parents=True, exist_ok=out is not None)
+            return folder
+        except FileExistsError:
+            if out is not None:
+                raise UserError(f"--out {out}: exists and is not a folder") from None
+        except OSError as err:
+            raise UserError(f"--out {folder}: cannot create the folder ({reason(err)})") from None
+    raise UserError(f"{candidates[0]} and {len(candidates) - 1} more like it exist already; give --out")
+
+
+def _json_line(record: dict, step: int) -> str:
+    """One strict JSON line: a non-finite number (a diverged network) ends the run with its place named."""
     try:
+        return json.dumps(record, allow_nan=False) + "\n"
+    except ValueError:
+        bad = next((k for k, v in record.items() if _non_finite(v)), "?")
+        raise UserError(f"step {step} (t {record['t']} s): {bad} is not a finite number; the run stops "
+                        "(is the network config stable?)") from None
+
+
+def _non_finite(v) -> bool:
+    if isinstance(v, float):
+        return not math.isfinite(v)
+    if isinstance(v, list | tuple):
+        return any(_non_finite(e) for e in v)
+    return isinstance(v, dict) and any(_non_finite(e) for e in v.values())
+
+
+def _one_line(err: BaseException) -> str:
+    text = " ".join(str(err).split())
+    return f"{type(err).__name__}: {text}" if not isinstance(err, UserError) else text
+
+
+class _Trajectory:
+    """The mission robot's path for the plot, at most MAX_PLOT_POINTS points however long the run:
+    when full, every other point is dropped and only every second new one is kept from then on."""
+
+    def __init__(self) -> None:
+        self.points: list[tuple[float, float]] = []
+        self._stride, self._seen = 1, 0
+
+    def add(self, xy) -> None:
+        if self._seen % self._stride == 0:
+            self.points.append((float(xy[0]), float(xy[1])))
+            if len(self.points) >= MAX_PLOT_POINTS:
+                self.points = self.points[::2]
+                self._stride *= 2
+        self._seen += 1
+
+
+def _plot(robot, path: Path, trajectory: list[tuple[float, float]]) -> bool:
+    """Draw the trajectory if there is a world and a path; a failure is a note, never the end of the summary."""
+    try:
+        world = getattr(robot, "world", None)
+        if world is None or not trajectory:
+            return False
         from sim.draw import draw_map
-    except ImportError:
-        print("seedtool run: no trajectory plot (sim.draw is not available)", file=sys.stderr)
+
+        draw_map(world, path, np.asarray(trajectory))
+        return True
+    except Exception as err:
+        print(f"seedtool run: no trajectory plot ({_one_line(err)})", file=sys.stderr)
         return False
-    draw_map(world, path, np.asarray(trajectory))
-    return True
 
 
 def run(
@@ -123,44 +191,51 @@ def run(
     cfg = load_config(config)
     rng = np.random.default_rng(seed)
     ctl, seed_path = make_controller(controller, ablation, seeds, cfg, rng, _world_of(robot))
-    out = out or Path("runs") / f"run-{datetime.now(timezone.utc):%Y%m%dT%H%M%SZ}"
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise UserError(f"--out {out}: cannot create the folder ({err.strerror or err})") from None
+    if zenoh_config is not None and not zenoh_config.is_file():
+        raise UserError(f"--zenoh-config {zenoh_config}: no such file")
+    out = _out_folder(out)
+    log_path, plot_path = out / LOG, out / PLOT
 
     introspect = getattr(ctl, "introspect", None)
-    lines: list[str] = []
-    trajectory: list[tuple[float, float]] = []
-    last = {"t": 0.0}
-    has_pose = False
+    trajectory = _Trajectory()
+    last = {"t": 0.0, "steps": 0}
+    status = None
+    failure: BaseException | None = None
+    bot = open_robot(robot, seed=seed, gui=gui, zenoh_config=str(zenoh_config) if zenoh_config else None)
+    has_pose = hasattr(bot, "pose")
+    what = controller.value + (f" ({ablation.value})" if controller is ControllerKind.ais else "")
+    try:
+        log = open(log_path, "x", encoding="utf-8", buffering=1)  # "x": never over another run's log
+    except OSError as err:
+        bot.close()
+        raise UserError(f"--out {out}: cannot write {LOG} ({reason(err)})") from None
 
     def on_step(t, sensed, speeds):
         record = {"t": round(t, 3), "antigen": int(sensed.antigen), "left": speeds[0], "right": speeds[1]}
         if introspect is not None:
             record |= introspect()
-        lines.append(json.dumps(record))
-        if has_pose:
-            x, y, _ = bot.pose
-            trajectory.append((x, y))
+        log.write(_json_line(record, last["steps"]))  # line-buffered: a crash loses no finished step
+        last["steps"] += 1
         last["t"] = t
+        if has_pose:
+            trajectory.add(bot.pose[:2])
 
-    status = None
-    log_path, plot_path = out / "steps.jsonl", out / "trajectory.png"
-    if zenoh_config is not None and not zenoh_config.is_file():
-        raise UserError(f"--zenoh-config {zenoh_config}: no such file")
-    bot = open_robot(robot, seed=seed, gui=gui, zenoh_config=str(zenoh_config) if zenoh_config else None)
     try:
-        has_pose = hasattr(bot, "pose")
-        what = controller.value + (f" ({ablation.value})" if controller is ControllerKind.ais else "")
         print(f"seedtool run: {what} on {robot}, seed {seed}; log in {out}", file=sys.stderr, flush=True)
         status = loop_run(bot, ctl, max_time=max_time, on_step=on_step)
+    except BaseException as err:  # Ctrl-C, SIGTERM, a lost link, a failure: the summary still follows
+        failure = err
+        try:
+            status = bot.status()  # the supervisor's view so far, where there is one
+        except Exception:
+            status = None
     finally:
+        log.close()
         try:
             bot.close()
-        finally:
-            write_atomic(log_path, "\n".join(lines) + ("\n" if lines else ""))
-    plotted = _plot(bot, plot_path, trajectory)
+        except Exception as err:
+            print(f"seedtool run: closing the robot: {err}", file=sys.stderr)
+    plotted = _plot(bot, plot_path, trajectory.points)
 
     completed = bool(status and status.completed)
     time_s = status.time_s if status else last["t"]
@@ -174,7 +249,9 @@ def run(
         "switches": getattr(ctl, "switches", None),
         "failures": getattr(ctl, "failures", None),
         "group_resets": getattr(ctl, "group_resets", None),
-        "steps": len(lines),
+        "steps": last["steps"],
+        "interrupted": isinstance(failure, KeyboardInterrupt),
+        "error": None if failure is None or isinstance(failure, KeyboardInterrupt) else _one_line(failure),
         "controller": controller.value,
         "ablation": ablation.value,
         "robot": robot,
@@ -185,17 +262,31 @@ def run(
         "log": str(log_path),
         "plot": str(plot_path) if plotted else None,
     }
+    _summary(result, status, what, as_json)
+    if failure is not None:
+        raise failure
+
+
+def _summary(result: dict, status, what: str, as_json: bool) -> None:
     if as_json:
         typer.echo(json.dumps(result))
         return
-    verdict = "completed" if completed else ("stopped" if status is None else "NOT completed")
-    typer.echo(f"{verdict} in {result['time_s']:.1f} s ({result['steps']} steps) on {robot}, {what}")
+    verdict = "completed" if result["completed"] else ("stopped" if status is None else "NOT completed")
+    if result["interrupted"]:
+        verdict = "interrupted"
+    elif result["error"]:
+        verdict = "failed"
+    typer.echo(f"{verdict} after {result['time_s']:.1f} s ({result['steps']} steps) on {result['robot']}, {what}"
+               if verdict in ("interrupted", "failed") else
+               f"{verdict} in {result['time_s']:.1f} s ({result['steps']} steps) on {result['robot']}, {what}")
+    if result["error"]:
+        typer.echo(f"  error: {result['error']}")
     if status is None:
         typer.echo("  no supervisor: collisions, doors and q are unknown")
     else:
         q = "-" if result["q"] is None else f"{result['q']:.1f}"
-        typer.echo(f"  collisions {collisions}, doors {result['doors']}, q {q}")
+        typer.echo(f"  collisions {result['collisions']}, doors {result['doors']}, q {q}")
     if result["switches"] is not None:
         typer.echo(f"  antibody switches {result['switches']}, failures {result['failures']}, "
                    f"group resets {result['group_resets']}")
-    typer.echo(f"  log {log_path}" + (f", plot {plot_path}" if plotted else ""))
+    typer.echo(f"  log {result['log']}" + (f", plot {result['plot']}" if result["plot"] else ""))
