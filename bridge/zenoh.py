@@ -23,6 +23,7 @@ LinkLost when the robot's token is gone or it stops answering for LINK_GRACE_S.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import logging
@@ -41,7 +42,7 @@ import zenoh
 from zenoh.handlers import Callback
 
 from seeds.errors import LinkLost, UserError
-from seeds.robot import IR_PERIOD_S, MOTOR_WATCHDOG_S, Observation, Robot, Status
+from seeds.robot import IR_PERIOD_S, MOTOR_WATCHDOG_S, N_IR, Observation, Robot, Status
 
 KEY_ROOT = "seedtool/@v1/robots"  # "@v1" is a verbatim chunk: `robots/**` never matches a future @v2
 DEFAULT_CONFIG = Path(__file__).with_name("zenoh_config.json5")
@@ -53,6 +54,9 @@ REPLY_TIMEOUT_S = 1.0  # one request's deadline; requests are retried (idempoten
 CONNECT_TIMEOUT_S = 5.0  # how long a new ZenohRobot waits for its robot's liveliness token
 _WATCHDOG_POLL_S = 0.02  # how often the robot side's watchdog looks at the time of the last wheel command
 _RETRY_PAUSE_S = 0.05  # between a request nobody answered and its retry
+MAX_REQUEST_BYTES = 4096  # our choice: a wheel command or step request is ~60 bytes; a larger one is refused unread
+MAX_HOST_ID = 64  # characters of the host id a step request carries (a zenoh id is 32 hex digits)
+LOG_EVERY_S = 5.0  # a kind of bad request is logged in one line at most this often, with a count of the rest
 
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 _MODE_BY_ROLE = {"serve": "peer", "host": "client"}
@@ -100,6 +104,46 @@ def pack(obj: Any) -> bytes:
 
 def unpack(data: bytes) -> Any:
     return msgpack.unpackb(data, raw=False)
+
+
+class BadRequest(ValueError):
+    """A request or wheel command the robot side refuses: not msgpack, the wrong shape, absurd values."""
+
+
+def _request(data: bytes | None) -> dict:
+    """A request's payload as a map ({} for none); BadRequest for anything else, never more work than its size."""
+    if not data:
+        return {}
+    if len(data) > MAX_REQUEST_BYTES:
+        raise BadRequest(f"{len(data)} bytes is above the limit of {MAX_REQUEST_BYTES}")
+    try:
+        msg = msgpack.unpackb(data, raw=False, max_str_len=MAX_REQUEST_BYTES, max_bin_len=MAX_REQUEST_BYTES,
+                              max_array_len=64, max_map_len=64)
+    except Exception as err:  # whatever the unpacker raises on hostile bytes
+        raise BadRequest(f"not msgpack ({type(err).__name__})") from None
+    if not isinstance(msg, dict):
+        raise BadRequest(f"expected a map, got {type(msg).__name__}")
+    return msg
+
+
+class _Throttle:
+    """One log line per kind of message at most every `every_s`; the next one says how many were skipped."""
+
+    def __init__(self, every_s: float = LOG_EVERY_S) -> None:
+        self.every_s = every_s
+        self._last: dict[str, float] = {}
+        self._skipped: dict[str, int] = {}
+        self._lock = threading.Lock()
+
+    def warn(self, kind: str, message: str) -> None:
+        now = time.monotonic()
+        with self._lock:
+            if now - self._last.get(kind, -math.inf) < self.every_s:
+                self._skipped[kind] = self._skipped.get(kind, 0) + 1
+                return
+            self._last[kind] = now
+            skipped = self._skipped.pop(kind, 0)
+        log.warning("%s%s", message, f" (and {skipped} more since the last such line)" if skipped else "")
 
 
 def make_config(
@@ -173,11 +217,39 @@ def _status(d: dict | None) -> Status | None:
     return None if d is None else Status(**d)
 
 
-def _speeds(msg: dict) -> tuple[float, float]:
-    left, right = float(msg["left"]), float(msg["right"])
+def _speeds(left: Any, right: Any) -> tuple[float, float]:
+    """Two wheel speeds as floats; BadRequest unless both are finite numbers (the robot clamps their range)."""
+    for v in (left, right):
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise BadRequest(f"a wheel speed must be a number, got {type(v).__name__}")
+    try:
+        left, right = float(left), float(right)
+    except OverflowError:
+        raise BadRequest("a wheel speed is too large for a float") from None
     if not (math.isfinite(left) and math.isfinite(right)):
-        raise ValueError(f"wheel speeds must be finite, got {left}, {right}")
+        raise BadRequest(f"wheel speeds must be finite, got {left}, {right}")
     return left, right
+
+
+def _step_request(msg: dict) -> tuple[tuple[str | None, int | None], tuple[float, float] | None]:
+    """((host, seq), wheels or None) of a step request; BadRequest if any of them is malformed."""
+    host, seq, wheels = msg.get("host"), msg.get("seq"), msg.get("wheels")
+    if host is not None and (not isinstance(host, str) or len(host) > MAX_HOST_ID):
+        raise BadRequest(f"host must be a string of at most {MAX_HOST_ID} characters")
+    if seq is not None and type(seq) is not int:
+        raise BadRequest(f"seq must be an integer, got {type(seq).__name__}")
+    if wheels is not None:
+        if not isinstance(wheels, list) or len(wheels) != 2:
+            raise BadRequest("wheels must be [left, right]")
+        wheels = _speeds(*wheels)
+    return (host, seq), wheels
+
+
+def _observation(d: dict) -> Observation:
+    prox = tuple(int(v) for v in d["prox"])
+    if len(prox) != N_IR:
+        raise ValueError(f"{len(prox)} proximity values, not {N_IR}")
+    return Observation(float(d["t"]), prox)
 
 
 def _obs_dict(obs: Observation, seq: int) -> dict:
@@ -227,6 +299,7 @@ class RobotServer:
         self._last_step: tuple[tuple, bytes] | None = None  # ((host, seq), reply): a retried step is not re-run
         self._tick_lock = threading.Lock()
         self._next_tick = 0.0
+        self._throttle = _Throttle()
         self.session = _open(self.config, "serve")
         try:
             self._declare()
@@ -260,9 +333,12 @@ class RobotServer:
 
     def _on_wheels(self, sample: zenoh.Sample) -> None:
         try:
-            left, right = _speeds(unpack(sample.payload.to_bytes()))
-        except (ValueError, TypeError, KeyError) as err:
-            log.warning("robot %s: ignored a wheel command: %s", self.keys.name, err)
+            msg = _request(sample.payload.to_bytes())
+            if "left" not in msg or "right" not in msg:
+                raise BadRequest("a wheel command needs left and right")
+            left, right = _speeds(msg["left"], msg["right"])
+        except BadRequest as err:
+            self._throttle.warn("wheels", f"robot {self.keys.name}: ignored a wheel command: {err}")
             return
         with self._lock:
             if not self._closed:
@@ -317,6 +393,7 @@ class RobotServer:
         self.done.set()
 
     def _answer(self, handler: Callable[[zenoh.Query], bytes], query: zenoh.Query) -> None:
+        what = handler.__name__[4:]
         try:
             if self._closed or self.error is not None:
                 raise LinkLost(f"robot {self.keys.name} is {'shutting down' if self._closed else 'out of order'}")
@@ -324,9 +401,12 @@ class RobotServer:
         except Exception as err:
             if isinstance(err, LinkLost):
                 self._fail(err)
-            else:
-                log.exception("robot %s: %s failed", self.keys.name, handler.__name__[4:])
-            query.reply_err(pack({"error": f"{type(err).__name__}: {err}"}), encoding=ENCODING)
+            elif isinstance(err, BadRequest):
+                self._throttle.warn(what, f"robot {self.keys.name}: refused a {what} request: {err}")
+            else:  # one line, not a traceback per request: a flood of them must not flood the log
+                self._throttle.warn(f"{what} failed", f"robot {self.keys.name}: {what} failed: "
+                                    f"{type(err).__name__}: {' '.join(str(err).split())[:200]}")
+            query.reply_err(pack({"error": f"{type(err).__name__}: {str(err)[:200]}"}), encoding=ENCODING)
             return
         query.reply(query.key_expr, reply, encoding=ENCODING, express=True)
 
@@ -359,19 +439,18 @@ class RobotServer:
         return None if pose is None else [float(v) for v in pose]
 
     def _on_step(self, query: zenoh.Query) -> bytes:
-        req = unpack(query.payload.to_bytes()) if query.payload is not None else {}
-        request = (req.get("host"), req.get("seq"))
+        request, wheels = _step_request(_request(query.payload.to_bytes() if query.payload is not None else None))
         if self.pace_s > 0:
             self._wait_tick()
         with self._lock:
             if self._last_step is not None and request[1] is not None and self._last_step[0] == request:
                 return self._last_step[1]
-            if req.get("wheels") is not None:
-                self._drive(*_speeds(dict(zip(("left", "right"), req["wheels"]))))
+            if wheels is not None:
+                self._drive(*wheels)  # the robot clamps them to its range (sim.robot.SimRobot, sercom)
             self.robot.step()
             obs = self._read()
             status = _status_dict(self.robot.status())
-            reply = pack({"seq": req.get("seq"), "stamp": obs["stamp"], "obs": obs, "status": status,
+            reply = pack({"seq": request[1], "stamp": obs["stamp"], "obs": obs, "status": status,
                           "pose": self._pose()})
             self._last_step = (request, reply)
         if status is not None:
@@ -388,14 +467,23 @@ class RobotServer:
     # --- life cycle ---
 
     def close(self) -> None:
-        """Stop the motors and leave zenoh (the robot's token goes with the session)."""
-        with self._lock:
+        """Stop the motors and leave zenoh (the robot's token goes with the session), within a bounded time
+        even if a robot call never returns."""
+        locked = self._lock.acquire(timeout=LINK_GRACE_S)
+        try:
             if not self._closed:
                 self._closed = True
-                try:
-                    self.robot.drive(0.0, 0.0)
-                except Exception as err:
-                    log.error("robot %s: could not stop the motors: %s", self.keys.name, err)
+                if not locked:
+                    log.error("robot %s: busy for %g s; leaving without stopping the motors", self.keys.name,
+                              LINK_GRACE_S)
+                else:
+                    try:
+                        self.robot.drive(0.0, 0.0)
+                    except Exception as err:
+                        log.error("robot %s: could not stop the motors: %s", self.keys.name, err)
+        finally:
+            if locked:
+                self._lock.release()
         self.done.set()
         self._watchdog.join(timeout=LINK_GRACE_S)
         self.session.close()
@@ -482,8 +570,9 @@ class ZenohRobot:
                     f"running, and does the zenoh config connect to it? connect = {endpoints(self._cfg, 'connect')})"
                 )
             self.info = self._call("info")
-            self._status = _status(self.info.get("status"))
-            self._pose = tuple(self.info["pose"]) if self.info.get("pose") is not None else None
+            with self._parsing("info"):
+                self._status = _status(self.info.get("status"))
+                self._pose = tuple(float(v) for v in self.info["pose"]) if self.info.get("pose") is not None else None
         except BaseException:
             self._session.close()
             raise
@@ -516,24 +605,41 @@ class ZenohRobot:
             self._check_alive()
             for reply in self._ask[what].get(payload=payload):
                 if reply.ok is not None:
-                    return unpack(reply.ok.payload.to_bytes())
+                    with self._parsing(what):
+                        answer = unpack(reply.ok.payload.to_bytes())
+                        if not isinstance(answer, dict):
+                            raise TypeError(f"a {type(answer).__name__}, not a map")
+                    return answer
                 if str(reply.err.encoding).startswith(str(ENCODING)):  # the robot side's own error
-                    error = unpack(reply.err.payload.to_bytes()).get("error", "?")
-                    raise LinkLost(f"robot {self.name!r} failed: {error}")
+                    with self._parsing(what):
+                        error = unpack(reply.err.payload.to_bytes())
+                    error = error.get("error", "?") if isinstance(error, dict) else "?"
+                    raise LinkLost(f"robot {self.name!r} failed: {str(error)[:200]}")
                 # else zenoh's own "Timeout": ask again
             if time.monotonic() >= deadline:
                 raise LinkLost(f"robot {self.name!r} did not answer {self.keys[what]} for {self.grace:g} s")
             time.sleep(_RETRY_PAUSE_S)
 
+    @contextlib.contextmanager
+    def _parsing(self, what: str):
+        """A reply that is not what the protocol says ends the link, in one line."""
+        try:
+            yield
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as err:
+            raise LinkLost(f"robot {self.name!r} sent a malformed reply to {self.keys[what]} "
+                           f"({type(err).__name__}: {str(err)[:80]})") from None
+
     def read(self) -> Observation:
         if self._obs is None:
             obs = self._call("proximity")
-            self._obs = Observation(obs["t"], tuple(obs["prox"]))
+            with self._parsing("proximity"):
+                self._obs = _observation(obs)
         return self._obs
 
     def look(self) -> np.ndarray:
         frame = self._call("camera")
-        return np.frombuffer(frame["rgb"], dtype=np.uint8).reshape(frame["shape"]).copy()
+        with self._parsing("camera"):
+            return np.frombuffer(frame["rgb"], dtype=np.uint8).reshape(frame["shape"]).copy()
 
     def drive(self, left: float, right: float) -> None:
         self._wheels = [float(left), float(right)]
@@ -546,11 +652,11 @@ class ZenohRobot:
         self._seq += 1
         reply = self._call("step", {"host": self._zid, "seq": self._seq, "stamp": time.time_ns(),
                                     "wheels": self._wheels})
-        obs = reply["obs"]
-        self._obs = Observation(obs["t"], tuple(obs["prox"]))
-        self._status = _status(reply["status"])
-        if reply.get("pose") is not None:
-            self._pose = tuple(reply["pose"])
+        with self._parsing("step"):
+            self._obs = _observation(reply["obs"])
+            self._status = _status(reply["status"])
+            if reply.get("pose") is not None:
+                self._pose = tuple(float(v) for v in reply["pose"])
 
     def status(self) -> Status | None:
         return self._status

@@ -18,6 +18,7 @@ from seeds import __version__
 from seeds.errors import UserError
 from seeds.seedfile import EXAMPLE
 from seedtool import experiment
+from spawned import Spawned
 from tiny_worlds import SEALED, reachable
 
 OPEN = reachable("open")
@@ -67,14 +68,10 @@ def test_killed_experiment_resumes_without_redoing_finished_runs(worlds, tmp_pat
     out = tmp_path / "ais"
     cmd = [*SEEDTOOL, "experiment", "ais", "--worlds", str(worlds / "sealed.toml"), "--repeats", "1",
            "--seeds", f"example={EXAMPLE}", "--workers", "1", "--out", str(out)]  # 4 conditions
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    try:
-        assert proc.stdout.readline().startswith("[1/4] ")  # printed once the first result is stored
+    with Spawned(cmd) as proc:
+        assert proc.line(timeout=120).startswith("[1/4] ")  # printed once the first result is stored
         os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+        proc.wait(30)
     kept = {f: f.read_bytes() for f in (out / RESULTS).rglob("*.json")}
     assert 1 <= len(kept) < 4
     assert not (out / "ais-report.md").exists()

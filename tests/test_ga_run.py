@@ -21,10 +21,12 @@ from seeds.behaviours import random_behaviour
 from seeds import seedfile
 from seeds.errors import UserError
 from seedtool.evolve import evolve, export
+from spawned import Spawned
 from tiny_worlds import SEALED, reachable
 
 OPEN = reachable()  # finish reachable: short runs
 SEEDTOOL = [sys.executable, "-c", "from seedtool.cli import main; main()"]
+GENERATION_S = 120  # the longest a test generation may take on a loaded 2-core machine
 ARGS = ["--scheme", "single-5", "--generations", "2", "--seed", "3"]
 
 
@@ -48,21 +50,16 @@ def runs(tmp_path_factory):
     _evolve(world, one, workers=1)
 
     killed = root / "killed"
-    proc = subprocess.Popen([*SEEDTOOL, "evolve", "--world", str(world), *ARGS, "--workers", "2", "--out", str(killed)],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, start_new_session=True)
+    proc = Spawned([*SEEDTOOL, "evolve", "--world", str(world), *ARGS, "--workers", "2", "--out", str(killed)],
+                   new_session=True)
     try:
-        for line in proc.stdout:  # one line per generation, printed after its checkpoint is written
-            if line.startswith("gen  0"):
-                break
-        else:
-            pytest.fail("seedtool evolve ended before its first generation")
+        proc.until("gen  0", timeout=GENERATION_S)  # one line per generation, printed after its checkpoint
     finally:
         try:
             os.killpg(proc.pid, signal.SIGKILL)  # the run, its forkserver and workers: mid-generation 1
         except ProcessLookupError:
             pass
-        proc.wait(timeout=30)
-        proc.stdout.close()
+        proc.wait(30)
     interrupted = json.loads((killed / garun.MANIFEST).read_text())
     with pytest.raises(UserError, match="not finished"):
         garun.finished_seedfile(killed)

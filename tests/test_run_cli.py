@@ -188,19 +188,14 @@ def test_reaches_the_finish_of_world1(tmp_path, good_seeds):
 def test_ctrl_c_stops_cleanly_and_keeps_the_log(tmp_path):
     import signal
 
-    proc = subprocess.Popen([str(SEEDTOOL), "run", "--controller", "hand", "--out", "o"], cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            # a background job inherits SIGINT ignored; a user's terminal does not
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    try:
-        for line in proc.stderr:  # the run announces itself once the robot is open
-            if line.startswith("seedtool run: hand on sim:world1"):
-                break
+    from spawned import Spawned
+
+    with Spawned([str(SEEDTOOL), "run", "--controller", "hand", "--out", "o"], cwd=tmp_path) as proc:
+        proc.until("seedtool run: hand on sim:world1", "err")  # the run announces itself once the robot is open
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        proc.kill()
-    assert "Traceback" not in err
-    log = (tmp_path / "o" / "steps.jsonl").read_text()  # written in the finally that closed the robot
+        code = proc.wait(60)
+    assert "Traceback" not in proc.err
+    log = (tmp_path / "o" / "steps.jsonl").read_text()  # streamed as the run went
     assert len(log.splitlines()) < 3000  # cut short: the hand controller needs ~3500 steps
-    assert proc.returncode == 130
+    assert code == 130
+    assert proc.out.startswith("interrupted after")  # the summary survives the interrupt

@@ -33,6 +33,7 @@ from seeds.loop import run
 from seeds.robot import IR_PERIOD_S, Observation, Robot, Status
 
 WAIT_S = 3.0  # upper bound for anything these tests wait on
+PORT_TRIES = 5  # a port found free can be taken by another process before zenoh binds it: try another
 
 
 @pytest.fixture(autouse=True)
@@ -41,9 +42,29 @@ def _no_user_config(monkeypatch):
 
 
 def free_endpoint() -> str:
+    """A loopback port nobody listens on now; a server listening there must expect a race (on_free_port)."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def port_taken(message: str) -> bool:
+    return "Address already in use" in message
+
+
+def on_free_port(start):
+    """start(endpoint) on a free loopback endpoint, with another endpoint if the port was taken meanwhile."""
+    for _ in range(PORT_TRIES - 1):
+        try:
+            return start(free_endpoint())
+        except UserError as err:
+            if not port_taken(str(err)):
+                raise
+    return start(free_endpoint())
+
+
+def server_on_free_port(robot, name: str, **kw) -> tuple[RobotServer, str]:
+    return on_free_port(lambda endpoint: (RobotServer(robot, name, listen=[endpoint], **kw), endpoint))
 
 
 class ScriptedRobot:
@@ -93,8 +114,8 @@ class ScriptedRobot:
 @pytest.fixture
 def served():
     robot = ScriptedRobot()
-    endpoint = free_endpoint()
-    with RobotServer(robot, "bot", listen=[endpoint]) as server:
+    server, endpoint = server_on_free_port(robot, "bot")
+    with server:
         yield robot, endpoint, server
 
 
@@ -137,13 +158,13 @@ def test_the_wheel_command_rides_along_with_step(served):
 
 def test_loop_run_stops_at_the_supervisors_finish():
     robot = ScriptedRobot(finish=25)
-    endpoint = free_endpoint()
+    server, endpoint = server_on_free_port(robot, "runner")
 
     class Forward:
         def act(self, sensed, t):
             return (100.0, 100.0)
 
-    with RobotServer(robot, "runner", listen=[endpoint]), ZenohRobot("runner", connect=[endpoint]) as remote:
+    with server, ZenohRobot("runner", connect=[endpoint]) as remote:
         status = run(remote, Forward())
     assert status is not None and status.done and status.completed
     assert robot.steps == 25
@@ -234,8 +255,7 @@ def test_malformed_wheel_commands_are_ignored(served):
 
 
 def test_link_lost_when_the_robot_leaves_and_does_not_come_back():
-    endpoint = free_endpoint()
-    server = RobotServer(ScriptedRobot(), "leaver", listen=[endpoint])
+    server, endpoint = server_on_free_port(ScriptedRobot(), "leaver")
     remote = ZenohRobot("leaver", connect=[endpoint], grace=0.5)
     try:
         remote.step()
@@ -251,8 +271,7 @@ def test_link_lost_when_the_robot_leaves_and_does_not_come_back():
 
 
 def test_a_robot_that_comes_back_within_the_grace_period_carries_on():
-    endpoint = free_endpoint()
-    first = RobotServer(ScriptedRobot(), "phoenix", listen=[endpoint])
+    first, endpoint = server_on_free_port(ScriptedRobot(), "phoenix")
     remote = ZenohRobot("phoenix", connect=[endpoint], grace=WAIT_S)
     try:
         remote.step()
@@ -266,17 +285,17 @@ def test_a_robot_that_comes_back_within_the_grace_period_carries_on():
 
 
 def test_a_failing_robot_is_reported_to_the_host_and_stops_the_server():
-    endpoint = free_endpoint()
     robot = ScriptedRobot(fail_on_step=LinkLost("serial port /dev/ttyS0 gone"))
-    with RobotServer(robot, "broken", listen=[endpoint]) as server, ZenohRobot("broken", connect=[endpoint]) as remote:
+    server, endpoint = server_on_free_port(robot, "broken")
+    with server, ZenohRobot("broken", connect=[endpoint]) as remote:
         with pytest.raises(LinkLost, match="/dev/ttyS0 gone"):
             remote.step()
         assert server.done.wait(WAIT_S) and isinstance(server.error, LinkLost)
 
 
 def test_no_robot_of_that_name():
-    endpoint = free_endpoint()
-    with RobotServer(ScriptedRobot(), "somebody", listen=[endpoint]):
+    server, endpoint = server_on_free_port(ScriptedRobot(), "somebody")
+    with server:
         with pytest.raises(LinkLost, match="no robot named 'nobody'"):
             ZenohRobot("nobody", connect=[endpoint], connect_timeout=0.3)
 
@@ -289,7 +308,7 @@ def test_nobody_listening_is_a_clear_link_error():
 def test_a_second_robot_of_the_same_name_is_refused(served):
     _, endpoint, _ = served
     with pytest.raises(UserError, match="already on this zenoh network"):
-        RobotServer(ScriptedRobot(), "bot", connect=[endpoint], listen=[free_endpoint()])
+        on_free_port(lambda other: RobotServer(ScriptedRobot(), "bot", connect=[endpoint], listen=[other]))
 
 
 def test_config_errors_name_the_file(tmp_path):
@@ -323,22 +342,44 @@ def test_shipped_config_is_loopback_only_without_scouting():
 
 
 def test_ctrl_c_on_the_serving_side_leaves_the_motors_stopped():
+    """serve() runs until Ctrl-C: the host thread always sends it, whatever happens to the host, and
+    Python's handler is installed for the test, since a background job (nohup, CI) starts with SIGINT
+    ignored, and then the signal never arrives and serve() never returns (the flaky 300 s timeout)."""
     robot = ScriptedRobot()
-    endpoint = free_endpoint()
+    trouble: list = []
 
     def drive_then_interrupt(server):
         def host():
-            remote = ZenohRobot("ctrlc", connect=[endpoint])
-            remote.drive(300.0, 300.0)
-            robot.wait_for(lambda r: r.wheels == (300.0, 300.0))
-            os.kill(os.getpid(), signal.SIGINT)
+            remote = None
+            try:
+                remote = ZenohRobot("ctrlc", connect=[endpoint])
+                remote.drive(300.0, 300.0)
+                if not robot.wait_for(lambda r: r.wheels == (300.0, 300.0)):
+                    trouble.append(f"the wheel command did not arrive within {WAIT_S} s")
+            except BaseException as err:
+                trouble.append(err)
+            finally:
+                os.kill(os.getpid(), signal.SIGINT)
             robot.wait_for(lambda r: r.closed)
-            remote.close()
+            if remote is not None:
+                remote.close()
 
         threading.Thread(target=host, daemon=True).start()
 
-    with pytest.raises(KeyboardInterrupt):
-        serve(robot, "ctrlc", listen=[endpoint], ready=drive_then_interrupt)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        for _ in range(PORT_TRIES):
+            endpoint = free_endpoint()
+            try:
+                with pytest.raises(KeyboardInterrupt):
+                    serve(robot, "ctrlc", listen=[endpoint], ready=drive_then_interrupt)
+                break
+            except UserError as err:  # the port was taken before zenoh bound it
+                if not port_taken(str(err)):
+                    raise
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert not trouble, trouble
     assert robot.wheels == (0.0, 0.0) and robot.closed
     assert (300.0, 300.0) in [d[1:] for d in robot.drives]
 
@@ -359,7 +400,17 @@ def _lab_certificates(folder) -> None:
 @pytest.mark.skipif(shutil.which("openssl") is None, reason="openssl makes the test certificates")
 def test_tls_and_access_control_admit_the_named_host_only(tmp_path):
     _lab_certificates(tmp_path)
-    port = free_endpoint().rsplit(":", 1)[1]
+    for _ in range(PORT_TRIES):  # the robot side listens on a port found free: try another if it was taken
+        try:
+            _tls_and_access_control(tmp_path, free_endpoint().rsplit(":", 1)[1])
+            return
+        except UserError as err:
+            if not port_taken(str(err)):
+                raise
+    pytest.fail(f"no free port in {PORT_TRIES} tries")
+
+
+def _tls_and_access_control(tmp_path, port: str) -> None:
     quiet = {"scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}}}
     robot_side = {
         "mode": "peer", "listen": {"endpoints": [f"tls/localhost:{port}"]}, **quiet,
@@ -402,10 +453,9 @@ def test_tls_and_access_control_admit_the_named_host_only(tmp_path):
 
 
 def test_a_paced_sim_steps_no_faster_than_its_clock():
-    endpoint = free_endpoint()
     pace = IR_PERIOD_S / 8
-    with RobotServer(ScriptedRobot(), "paced", listen=[endpoint], pace_s=pace), \
-            ZenohRobot("paced", connect=[endpoint]) as remote:
+    server, endpoint = server_on_free_port(ScriptedRobot(), "paced", pace_s=pace)
+    with server, ZenohRobot("paced", connect=[endpoint]) as remote:
         remote.step()
         t0 = time.monotonic()
         for _ in range(4):

@@ -8,22 +8,20 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 import zenoh
 
-from bridge.zenoh import DEFAULT_CONFIG, LINK_GRACE_S, REPLY_TIMEOUT_S, WHEEL_TIMEOUT_S, RobotServer, ZenohRobot
+from bridge.zenoh import DEFAULT_CONFIG, LINK_GRACE_S, REPLY_TIMEOUT_S, WHEEL_TIMEOUT_S, ZenohRobot
 from seeds.errors import LinkLost, UserError
 from seeds.loop import run
 from seeds.robot import IR_PERIOD_S
 from seedtool import zenoh_cmd
-from test_zenoh import WAIT_S, ScriptedRobot, free_endpoint
+from spawned import SEEDTOOL, STARTUP_S, Spawned, seedtool
+from test_zenoh import PORT_TRIES, WAIT_S, ScriptedRobot, free_endpoint, port_taken, server_on_free_port
 
-SEEDTOOL = str(Path(sys.executable).with_name("seedtool"))
 LEASE_S = json.loads(zenoh.Config.from_file(str(DEFAULT_CONFIG)).get_json("transport/link/tx/lease")) / 1000
 
 
@@ -32,27 +30,27 @@ def _no_user_config(monkeypatch):
     monkeypatch.delenv("ZENOH_CONFIG", raising=False)
 
 
-def _sigint_default() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_DFL)  # a background job inherits SIGINT ignored; a terminal does not
-
-
-def spawn(*args: str, env: dict | None = None) -> subprocess.Popen:
-    return subprocess.Popen([SEEDTOOL, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=env, preexec_fn=_sigint_default)
+def serving(*args: str) -> tuple[Spawned, str, dict]:
+    """`seedtool ARGS --listen ENDPOINT` on a free loopback port, once it is on zenoh: (process,
+    endpoint, its first line); another port if the one found free was taken before it bound it."""
+    for _ in range(PORT_TRIES):
+        endpoint = free_endpoint()
+        proc = seedtool(*args, "--listen", endpoint)
+        line = proc.line()
+        if line is not None:
+            return proc, endpoint, json.loads(line)
+        proc.wait(STARTUP_S)
+        if not port_taken(proc.err):
+            raise AssertionError(f"seedtool {' '.join(args)} ended without its first line: {proc.err!r}")
+    raise AssertionError(f"no free port in {PORT_TRIES} tries")
 
 
 @pytest.fixture
 def mock():
     """`seedtool mock zenoh --world world1` on a free loopback port: (process, endpoint, first line)."""
-    endpoint = free_endpoint()
-    proc = spawn("mock", "zenoh", "--world", "world1", "--name", "hil", "--listen", endpoint)
-    try:
-        line = proc.stdout.readline()
-        assert line, proc.stderr.read()
-        yield proc, endpoint, json.loads(line)
-    finally:
-        proc.kill()
-        proc.wait(timeout=WAIT_S)
+    proc, endpoint, first = serving("mock", "zenoh", "--world", "world1", "--name", "hil")
+    with proc:
+        yield proc, endpoint, first
 
 
 def _address(hex_addr: str) -> tuple[ipaddress.IPv4Address | ipaddress.IPv6Address, int]:
@@ -118,7 +116,6 @@ def test_killing_the_served_robot_raises_link_lost_within_the_grace_period(mock)
     with ZenohRobot("hil", connect=[endpoint], grace=grace) as remote:
         remote.step()
         proc.kill()
-        proc.wait(timeout=WAIT_S)
         t0 = time.monotonic()
         with pytest.raises(LinkLost, match="'hil' left zenoh"):
             for _ in range(10_000):
@@ -145,30 +142,21 @@ def test_a_frozen_robot_side_is_dropped_by_the_short_lease(mock):
 
 
 def test_seedtool_run_exits_3_with_a_clear_message_when_the_robot_is_gone(tmp_path):
-    endpoint = free_endpoint()
-    mock = spawn("mock", "zenoh", "--name", "hil", "--listen", endpoint, "--clock", "x10")
+    mock, endpoint, _ = serving("mock", "zenoh", "--name", "hil", "--clock", "x10")
     config = tmp_path / "host.json5"
     config.write_text(json.dumps({"mode": "client", "connect": {"endpoints": [endpoint]},
                                   "scouting": {"multicast": {"enabled": False}}}))
-    host = None
-    try:
-        assert mock.stdout.readline()
-        host = spawn("run", "--robot", "zenoh:hil", "--out", str(tmp_path / "o"),
-                     env={**os.environ, "ZENOH_CONFIG": str(config)})
-        for line in host.stderr:  # the run announces itself once the robot is open
-            if line.startswith("seedtool run:"):
-                break
+    with mock, seedtool("run", "--robot", "zenoh:hil", "--json", "--out", str(tmp_path / "o"),
+                        env={**os.environ, "ZENOH_CONFIG": str(config)}) as host:
+        host.until("seedtool run:", "err")  # the run announces itself once the robot is open
         mock.kill()
         t0 = time.monotonic()
-        _, err = host.communicate(timeout=LINK_GRACE_S + 5)
+        assert host.wait(LINK_GRACE_S + 5) == 3
         assert time.monotonic() - t0 < LINK_GRACE_S + 3
-    finally:
-        for proc in (host, mock):
-            if proc is not None:
-                proc.kill()
-                proc.wait(timeout=WAIT_S)
-    assert host.returncode == 3
-    assert "seedtool: link lost: robot 'hil' left zenoh" in err and "Traceback" not in err
+    assert "seedtool: link lost: robot 'hil' left zenoh" in host.err and "Traceback" not in host.err
+    summary = json.loads(host.out)  # the summary of the steps it made, the error named
+    assert summary["interrupted"] is False and "left zenoh" in summary["error"]
+    assert len((tmp_path / "o" / "steps.jsonl").read_text().splitlines()) == summary["steps"]
 
 
 def test_the_hand_controller_reaches_world1s_finish_through_mock_zenoh(mock):
@@ -205,20 +193,19 @@ def test_seedtool_run_of_the_idiotypic_network_over_zenoh_equals_the_sim_run(moc
 
 def test_ctrl_c_on_the_host_leaves_the_motors_stopped(tmp_path):
     robot = ScriptedRobot()
-    endpoint = free_endpoint()
+    server, endpoint = server_on_free_port(robot, "bot")
     config = tmp_path / "host.json5"
     config.write_text(json.dumps({"mode": "client", "connect": {"endpoints": [endpoint]},
                                   "scouting": {"multicast": {"enabled": False}}}))
     env = {**os.environ, "ZENOH_CONFIG": str(config)}
-    with RobotServer(robot, "bot", listen=[endpoint]):
-        host = spawn("run", "--robot", "zenoh:bot", "--controller", "hand", "--out", str(tmp_path / "o"), env=env)
-        try:
-            assert robot.wait_for(lambda r: r.steps >= 20 and r.wheels != (0.0, 0.0), timeout=20), host.stderr.read()
+    with server:
+        with seedtool("run", "--robot", "zenoh:bot", "--controller", "hand", "--out", str(tmp_path / "o"),
+                      env=env) as host:
+            assert robot.wait_for(lambda r: r.steps >= 20 and r.wheels != (0.0, 0.0), timeout=20), host.err
             t_int = time.monotonic()
             host.send_signal(signal.SIGINT)
-            assert host.wait(timeout=WAIT_S) == 130
-        finally:
-            host.kill()
+            assert host.wait(WAIT_S) == 130
+            assert host.out.startswith("interrupted after")  # the summary survives the interrupt
         t_stop, *last = robot.drives[-1]
         assert last == [0.0, 0.0] and robot.wheels == (0.0, 0.0)
         t_moving = max(t for t, left, right in robot.drives if (left, right) != (0.0, 0.0))
@@ -228,16 +215,12 @@ def test_ctrl_c_on_the_host_leaves_the_motors_stopped(tmp_path):
 
 def test_serve_puts_a_serial_e_puck_on_zenoh():
     """`seedtool serve --robot serial:PTY` over the serial bridge's own mock: sercom -> zenoh -> host."""
-    serial_mock = spawn("mock", "serial", "--world", "world1", "--clock", "lockstep")
-    server = None
-    try:
-        pty_path = serial_mock.stdout.readline().strip()
-        assert pty_path, serial_mock.stderr.read()
-        endpoint = free_endpoint()
-        server = spawn("serve", "--robot", f"serial:{pty_path}", "--name", "wired", "--listen", endpoint)
-        first = json.loads(server.stdout.readline() or "{}")
-        assert first.get("robot") == f"serial:{pty_path}", server.stderr.read()
-        with ZenohRobot("wired", connect=[endpoint]) as remote:
+    with seedtool("mock", "serial", "--world", "world1", "--clock", "lockstep") as serial_mock:
+        pty_path = (serial_mock.line() or "").strip()
+        assert pty_path, serial_mock.err
+        server, endpoint, first = serving("serve", "--robot", f"serial:{pty_path}", "--name", "wired")
+        assert first.get("robot") == f"serial:{pty_path}", server.err
+        with server, ZenohRobot("wired", connect=[endpoint]) as remote:
             assert remote.info["kind"] == "serial" and remote.status() is None
             assert not hasattr(remote, "pose")
             readings = []
@@ -248,11 +231,6 @@ def test_serve_puts_a_serial_e_puck_on_zenoh():
             assert [o.t for o in readings] == sorted({o.t for o in readings})  # one new reading per step
             assert all(len(o.prox) == 8 for o in readings)
             assert remote.look().shape[2] == 3
-    finally:
-        for proc in (server, serial_mock):
-            if proc is not None:
-                proc.kill()
-                proc.wait(timeout=WAIT_S)
 
 
 def test_serve_refuses_bad_options():
