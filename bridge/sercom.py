@@ -51,8 +51,12 @@ PROX_LIMIT = 4095  # 12-bit ADC: a value beyond +-4095 can only be a corrupted r
 
 
 def clip_prox(values) -> tuple[int, ...]:
-    """Calibrated readings can dip below 0 (offset-corrected); the Robot interface wants raw >= 0."""
-    return tuple(max(0, int(v)) for v in values)
+    """Calibrated readings can dip below 0 (offset-corrected); the Robot interface wants raw >= 0. A value
+    beyond +-PROX_LIMIT is a corrupted reply (BadReply), as in the binary -N."""
+    values = [int(v) for v in values]
+    if any(abs(v) > PROX_LIMIT for v in values):
+        raise BadReply(f"proximity values out of range: {values}")
+    return tuple(max(0, v) for v in values)
 
 
 # --- camera (research/epuck.md 3) ---

@@ -33,6 +33,7 @@ REOPEN_PAUSE_S = 0.1  # between attempts to reopen a dead port
 RESYNC_PREAMBLE = bytes(5) + sercom.REQUEST_EOL
 _TICK_SLACK = 1e-6  # absorb float round-off when snapping the host clock to control periods
 MODES = ("binary", "ascii")
+MAX_REPLY_LINE = 512  # our choice: the longest ASCII reply (the version) is ~80 bytes
 
 try:  # a vanished pty or USB adapter makes pyserial's flush raise termios.error, which is no OSError
     from termios import error as _TermiosError
@@ -45,6 +46,15 @@ def _reply_pattern(letter: str, numeric: bool) -> re.Pattern[bytes]:
     """A reply to `letter` at the end of a line; whatever precedes it in the line is stale or garbage."""
     fields = rb"(,[-0-9,]*)?" if numeric else rb"(,[^\r\n]*)?"
     return re.compile(re.escape(letter.lower().encode()) + fields + rb"\r\n$")
+
+
+def _camera(reply: list[int]) -> tuple[int, int, int]:
+    """The (mode, width, height) an `I` reply reports, if a frame of it fits the firmware's buffer."""
+    mode, width, height = reply
+    if mode not in (sercom.GREYSCALE, sercom.RGB565) or width <= 0 or height <= 0 \
+            or sercom.image_bytes(mode, width, height) > sercom.IMAGE_MAX_BYTES:
+        raise BadReply(f"I reply {reply} is no camera set-up the firmware has")
+    return mode, width, height
 
 
 class SerialEpuck:
@@ -184,7 +194,7 @@ class SerialEpuck:
         self.version = self._attempt("V", lambda: self._ascii("V", numeric=False))
         mode, width, height, zoom = self.camera_request
         self._attempt("J", lambda: self._ascii("J", mode, width, height, zoom))
-        self.camera = tuple(self._attempt("I", lambda: self._ascii("I", n_ints=3)))
+        self.camera = self._attempt("I", lambda: _camera(self._ascii("I", n_ints=3)))
 
     def _flush_banner(self) -> bytes:
         port = self._port
@@ -289,6 +299,7 @@ class SerialEpuck:
                 if match:
                     return match.group()
                 del pending[: end + 1]
+            del pending[:-MAX_REPLY_LINE]  # no reply is longer: a flood without line ends is dropped as it comes
         raise BadReply(f"no reply to {letter!r} within {self.timeout:g} s")
 
     def _binary(self, request: bytes, n: int) -> bytes:
