@@ -91,7 +91,7 @@ def read_bounded(path: str | os.PathLike, max_bytes: int) -> bytes:
     return data
 
 
-def show(value: Any) -> str:
+def show(value: Any, table: str = "a table", array: str = "an array") -> str:
     """A value for a one-line message: short scalars as they are, long ones cut, containers named."""
     if isinstance(value, str):
         return json.dumps(value[:_SHOW_CHARS], ensure_ascii=False)[:-1] + ('..."' if len(value) > _SHOW_CHARS else '"')
@@ -103,10 +103,10 @@ def show(value: Any) -> str:
     if isinstance(value, float):
         return repr(value)
     if isinstance(value, dict):
-        return "a table"
+        return table
     if isinstance(value, list):
-        return "an array"
-    return f"a {type(value).__name__}"
+        return array
+    return f"a {type(value).__name__} value"
 
 
 def check_plain(doc: Any, source: str, max_depth: int = MAX_DEPTH, *, int64: bool = True, finite: bool = False) -> Any:

@@ -27,7 +27,7 @@ from seeds import MAX_SEED, __version__
 from seeds.antigens import ANTIGEN_NAMES, N_ANTIGENS, Antigen
 from seeds.behaviours import ATTRIBUTES, LIMITS, Behaviour, BehaviourType, Side, random_behaviour
 from seeds.errors import UserError
-from seeds.files import FileRefused, read_bounded, write_atomic
+from seeds.files import FileRefused, read_bounded, show, write_atomic
 
 FORMAT = "seedtool.seed"
 VERSION = 1
@@ -211,23 +211,11 @@ def _sniff(data: bytes, encoding: Encoding) -> str | None:
 # Checking: plain structure -> SeedFile, collecting every problem on the way
 
 
-_SHOW_CHARS = 60  # a value quoted in a message is cut to this, so a hostile file cannot flood the output
-
-
 def _show(value: Any) -> str:
+    """A value for a message, cut short (seeds.files.show), in JSON's words for containers."""
     if isinstance(value, _NonFinite):
-        return value.text
-    if isinstance(value, str) and len(value) > _SHOW_CHARS:
-        return json.dumps(value[:_SHOW_CHARS], ensure_ascii=False)[:-1] + '..."'
-    if value is None or isinstance(value, bool | str):
-        return json.dumps(value, ensure_ascii=False)
-    if isinstance(value, int | float):
-        return repr(value)
-    if isinstance(value, dict):
-        return "an object"
-    if isinstance(value, list):
-        return "a list"
-    return f"a {type(value).__name__} value"
+        return show(value.text)[1:-1]
+    return show(value, table="an object", array="a list")
 
 
 class _Checker:
@@ -271,10 +259,10 @@ class _Checker:
         lo = -_INT_BOUND if lo is None else lo
         hi = _INT_BOUND - 1 if hi is None else hi
         if value < lo:
-            self.bad(path, f"{value} is below {lo}")
+            self.bad(path, f"{_show(value)} is below {lo}")
             return None
         if value > hi:
-            self.bad(path, f"{value} is above {hi}")
+            self.bad(path, f"{_show(value)} is above {hi}")
             return None
         return value
 
@@ -285,7 +273,7 @@ class _Checker:
             self.bad(path, f"{_show(value)} is not a number")
             return None
         if lo is not None and value < lo:
-            self.bad(path, f"{value} is below {lo}")
+            self.bad(path, f"{_show(value)} is below {lo}")
             return None
         return float(value)
 

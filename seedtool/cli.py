@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import functools
 import signal
 import sys
+import threading
 
 import typer
 
@@ -52,15 +54,22 @@ def _register() -> None:
 _register()
 
 
+@functools.cache
+def _command():
+    """The click command typer builds from the app (once: building it costs more than most commands)."""
+    return typer.main.get_command(app)
+
+
 def _terminate(signum, frame) -> None:
     raise KeyboardInterrupt  # SIGTERM ends a command like Ctrl-C: its cleanup and summary still run
 
 
 def main() -> None:
     """Entry point: user errors become one line on stderr and exit status 2, never a traceback."""
-    signal.signal(signal.SIGTERM, _terminate)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminate)
     try:
-        code = app(standalone_mode=False)
+        code = _command()(prog_name="seedtool", standalone_mode=False)
         if code == 130:  # typer's own exit for Ctrl-C
             print("seedtool: interrupted", file=sys.stderr)
         sys.exit(code if isinstance(code, int) else 0)

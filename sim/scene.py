@@ -83,7 +83,10 @@ class Scene:
             vis = p.createVisualShape(geom, radius=size, length=height, rgbaColor=_rgba(colour), physicsClientId=cid)
         body = p.createMultiBody(mass, col, vis, [centre[0], centre[1], z0 + height / 2],
                                  p.getQuaternionFromEuler([0, 0, yaw]), physicsClientId=cid)
-        p.setCollisionFilterGroupMask(body, -1, group, SOLID | sum(ROBOT_GROUPS), physicsClientId=cid)
+        # a robot collides with solids and robots; solids and markers only with robots, so overlapping
+        # obstacles never form pairs in the broadphase (500 of them cost 70 ms per contact query)
+        mask = sum(ROBOT_GROUPS) | (SOLID if group in ROBOT_GROUPS else 0)
+        p.setCollisionFilterGroupMask(body, -1, group, mask, physicsClientId=cid)
         self.looks[body] = (colour, z0, z0 + height)
         return body
 
