@@ -16,9 +16,10 @@ import pybullet as p
 from sim.epuck import BODY_HEIGHT, BODY_RADIUS
 from sim.world import MARKER_DEPTH, Colour, Wall, World
 
-SOLID = 1  # collision groups: walls, doors and obstacles
-MARKERS = 2  # paint on the walls: seen by the camera only
+RAYS = 1  # pybullet's ray tests are group 1 (Bullet's DefaultFilter): every body's mask has it, or rays miss it
+MARKERS = 2  # collision groups: paint on the walls, seen by the camera only
 ROBOT_GROUPS = (4, 8, 16, 32, 64, 128)  # one group per e-puck, so rays can skip their own body
+SOLID = 256  # walls, doors and obstacles
 _PARKED = (0.0, 0.0, -10.0)  # where an open door waits, out of everything's way
 FLOOR_COLOUR: Colour = (110, 110, 105)
 BACKGROUND_COLOUR: Colour = (235, 235, 235)
@@ -85,7 +86,7 @@ class Scene:
                                  p.getQuaternionFromEuler([0, 0, yaw]), physicsClientId=cid)
         # a robot collides with solids and robots; solids and markers only with robots, so overlapping
         # obstacles never form pairs in the broadphase (500 of them cost 70 ms per contact query)
-        mask = sum(ROBOT_GROUPS) | (SOLID if group in ROBOT_GROUPS else 0)
+        mask = RAYS | sum(ROBOT_GROUPS) | (SOLID if group in ROBOT_GROUPS else 0)
         p.setCollisionFilterGroupMask(body, -1, group, mask, physicsClientId=cid)
         self.looks[body] = (colour, z0, z0 + height)
         return body

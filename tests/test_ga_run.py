@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +23,7 @@ from seeds.behaviours import random_behaviour
 from seeds import seedfile
 from seeds.errors import UserError
 from seedtool.evolve import evolve, export
+from inproc import cli
 from spawned import Spawned
 from tiny_worlds import SEALED, reachable
 
@@ -176,3 +179,124 @@ def test_cli_user_error_is_one_line(tmp_path):
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     assert r.stderr.strip().splitlines() == ["seedtool: error: --scheme single-3: a single population needs at least 5 robots"]
+
+
+# --- hardening: options, killed runs, damaged run directories ---------------------------------------
+
+
+def _bad_evolve_options(tmp_path: Path) -> list[list[str]]:
+    (tmp_path / "afile").write_text("not a folder")
+    return [["--scheme", s] for s in ("", " ", "single-", "single-1001", "40x40", "single-" + "9" * 60, "5x1", "x5")] + \
+        [["--seed", s] for s in ("-1", str(2**63), str(2**64), "1" + "0" * 30)] + \
+        [["--world", ""], ["--workers", "100000"], ["--scheduler", ""], ["--generations", "0"]] + \
+        [["--out", str(p)] for p in (tmp_path / "afile" / "run", Path("/proc/seedtool-run"))]
+
+
+def test_every_evolve_option_is_checked_before_any_work(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for args in _bad_evolve_options(tmp_path):
+        before = sorted(p.name for p in tmp_path.iterdir())
+        outcome = cli("evolve", "--generations", "1", "-q", *args)
+        assert outcome.refused_in_one_line(), (args, outcome)
+        assert outcome.seconds < 10, (args, outcome.seconds)  # refused, not run first
+        assert sorted(p.name for p in tmp_path.iterdir()) == before, args  # nothing written
+
+
+def test_an_unwritable_export_is_one_line(runs, tmp_path):
+    (tmp_path / "afile").write_text("not a folder")
+    for target in (tmp_path / "afile" / "x.seed.json", Path("/proc/x.seed.json"), Path("/proc/x.seed.msgpack")):
+        outcome = cli("export", str(runs["one"]), "-o", str(target))
+        assert outcome.refused_in_one_line() and "cannot write" in outcome.err, (target, outcome)
+
+
+def _descendants(pid: int) -> set[int]:
+    children: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                ppid = int(Path(f"/proc/{entry}/stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            children.setdefault(ppid, []).append(int(entry))
+    found, todo = set(), [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            found.add(child)
+            todo.append(child)
+    return found
+
+
+@pytest.mark.skipif(not hasattr(os, "pidfd_open"), reason="waits on processes with pidfds (Linux)")
+def test_sigkill_of_evolve_leaves_no_worker_forkserver_or_tracker_behind(runs, tmp_path):
+    import select
+
+    proc = Spawned([*SEEDTOOL, "evolve", "--world", str(runs["world"]), *ARGS, "--workers", "2", "--out",
+                    str(tmp_path / "killed")], new_session=True)
+    try:
+        proc.until("gen  0", timeout=GENERATION_S)  # generation 1 is being evaluated now
+        left = _descendants(proc.pid)
+        assert len(left) >= 4, left  # a resource tracker, the forkserver and two workers at least
+        waits = {}
+        for pid in left:
+            try:
+                waits[pid] = os.pidfd_open(pid)
+            except ProcessLookupError:
+                pass
+        os.kill(proc.pid, signal.SIGKILL)  # the run alone: nothing tells its helpers
+        proc.wait(30)
+        deadline = time.monotonic() + 30
+        while waits and time.monotonic() < deadline:
+            ready, _, _ = select.select(list(waits.values()), [], [], deadline - time.monotonic())
+            for pid in [p for p, fd in waits.items() if fd in ready]:
+                os.close(waits.pop(pid))
+        assert not waits, f"still running 30 s after the run was killed: {sorted(waits)}"
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
+BAD_SHAPES = {
+    "a list": [1, 2], "a string": "manifest", "null": None, "no status": "DROP status",
+    "no config": "DROP config", "config a list": {"config": []}, "resumed a string": {"resumed": "x"},
+    "unknown status": {"status": "paused"}, "seed beyond 64 bits": {"config": {"seed": 2**64}},
+    "seed a string": {"config": {"seed": "3"}}, "scheme too big": {"config": {"scheme": "single-5000"}},
+    "deep": {"command": [[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[["x"]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]},
+}
+
+
+def _shaped(manifest: dict, change):
+    if isinstance(change, str) and change.startswith("DROP "):
+        return {k: v for k, v in manifest.items() if k != change[5:]}
+    if isinstance(change, dict):
+        out = json.loads(json.dumps(manifest))
+        for key, value in change.items():
+            if isinstance(value, dict) and isinstance(out.get(key), dict):
+                out[key].update(value)
+            else:
+                out[key] = value
+        return out
+    return change
+
+
+@pytest.mark.parametrize("name", sorted(BAD_SHAPES))
+@pytest.mark.parametrize("file", [garun.MANIFEST, garun.CHECKPOINT])
+def test_a_damaged_run_of_any_shape_is_refused_and_left_as_it_was(runs, tmp_path, name, file):
+    run = tmp_path / "run"
+    shutil.copytree(runs["killed"], run)
+    manifest = json.loads((run / garun.MANIFEST).read_text())
+    (run / garun.MANIFEST).write_text(json.dumps(manifest | {"status": "interrupted"}))
+    doc = json.loads((run / file).read_text())
+    changed = _shaped(doc, BAD_SHAPES[name])
+    if file == garun.CHECKPOINT and isinstance(changed, dict) and "generation" in changed:
+        changed["digest"] = garun._digest({k: changed[k] for k in ("config", "generation", "rng", "history")
+                                           if k in changed})  # past the digest, to the shape checks
+    (run / file).write_text(json.dumps(changed))
+    before = {p.name: p.read_bytes() for p in run.iterdir()}
+    outcome = cli("evolve", "--resume", str(run), "--workers", "1", "-q")
+    if outcome.code == 0:  # a change the run does not depend on (a checkpoint has no status)
+        assert file == garun.CHECKPOINT and name in ("unknown status", "resumed a string", "no status"), outcome
+        return
+    assert outcome.refused_in_one_line() and ("damaged manifest" in outcome.err or "damaged checkpoint" in outcome.err), outcome
+    assert {p.name: p.read_bytes() for p in run.iterdir()} == before  # the manifest too: no "resumed", no "running"

@@ -199,3 +199,119 @@ def test_ctrl_c_stops_cleanly_and_keeps_the_log(tmp_path):
     assert len(log.splitlines()) < 3000  # cut short: the hand controller needs ~3500 steps
     assert code == 130
     assert proc.out.startswith("interrupted after")  # the summary survives the interrupt
+
+
+# --- hardening: the log is streamed, strict and never overwritten; the summary survives anything ----
+
+
+def _zenoh_host(tmp_path: Path, robot, *args: str):
+    """`seedtool run --robot zenoh:bot ARGS` against an in-process server for `robot` (a scripted robot
+    whose steps the test can wait on): (server, process)."""
+    import os
+
+    from spawned import seedtool as spawn
+    from test_zenoh import server_on_free_port
+
+    server, endpoint = server_on_free_port(robot, "bot")
+    config = tmp_path / "host.json5"
+    config.write_text(json.dumps({"mode": "client", "connect": {"endpoints": [endpoint]},
+                                  "scouting": {"multicast": {"enabled": False}}}))
+    return server, spawn("run", "--robot", "zenoh:bot", "--controller", "hand", *args, cwd=tmp_path,
+                         env={**os.environ, "ZENOH_CONFIG": str(config)})
+
+
+def _strict_lines(path: Path) -> list[dict]:
+    return [json.loads(line, parse_constant=lambda c: pytest.fail(f"{c} in {path}")) for line in
+            path.read_text().splitlines()]
+
+
+@pytest.mark.parametrize("signame", ["SIGKILL", "SIGTERM"])
+def test_a_killed_run_keeps_every_step_it_made(tmp_path, signame):
+    """The issue's case: a host driving a robot over zenoh killed mid-run. SIGKILL loses no finished step
+    (the log is written line by line); SIGTERM also prints the summary (--json: interrupted)."""
+    import signal
+
+    from test_zenoh import ScriptedRobot
+
+    robot = ScriptedRobot()
+    server, host = _zenoh_host(tmp_path, robot, "--json", "--out", "o")
+    with server, host:
+        assert robot.wait_for(lambda r: r.steps >= 40, timeout=30), host.err
+        host.send_signal(getattr(signal, signame))
+        code = host.wait(30)
+        made = robot.steps
+    steps = _strict_lines(tmp_path / "o" / "steps.jsonl")
+    assert made - 1 <= len(steps) <= made + 1  # each step is logged before the robot steps
+    if signame == "SIGKILL":
+        assert code == -signal.SIGKILL
+    else:
+        assert code == 130
+        summary = json.loads(host.out)
+        assert summary["interrupted"] is True and summary["error"] is None and summary["steps"] == len(steps)
+
+
+def test_a_non_finite_state_ends_the_run_in_one_line_and_keeps_a_strict_log(tmp_path, monkeypatch):
+    from ais_runtime.network import Network
+    from inproc import cli
+
+    real = Network.introspect
+    calls = {"n": 0}
+
+    def diverging(self):
+        calls["n"] += 1
+        out = real(self)
+        if calls["n"] >= 6:  # as a network with unstable constants does
+            out["concentration"] = [float("nan")] * len(out["concentration"])
+        return out
+
+    monkeypatch.setattr(Network, "introspect", diverging)
+    monkeypatch.chdir(tmp_path)
+    outcome = cli("run", "--json", "--out", "o", "--max-time", "60")
+    assert outcome.refused_in_one_line() and "step 5" in outcome.err and "concentration" in outcome.err, outcome
+    summary = json.loads(outcome.out)  # the summary still comes, naming the error
+    assert "concentration is not a finite number" in summary["error"] and summary["steps"] == 5
+    assert len(_strict_lines(tmp_path / "o" / "steps.jsonl")) == 5
+
+
+def test_a_failing_plot_leaves_the_summary_and_the_log(tmp_path, monkeypatch):
+    from inproc import cli
+
+    def broken(*args, **kw):
+        raise OverflowError("cannot draw that")
+
+    monkeypatch.setattr("sim.draw.draw_map", broken)
+    monkeypatch.chdir(tmp_path)
+    outcome = cli("run", "--controller", "hand", "--json", "--out", "o", "--max-time", "5")
+    assert outcome.code == 0, outcome
+    summary = json.loads(outcome.out)
+    assert summary["plot"] is None and summary["steps"] == len(_strict_lines(tmp_path / "o" / "steps.jsonl"))
+    assert "no trajectory plot (OverflowError: cannot draw that)" in outcome.err
+
+
+def test_run_never_writes_over_a_previous_run(tmp_path, monkeypatch):
+    from inproc import cli
+
+    monkeypatch.chdir(tmp_path)
+    assert cli("run", "--controller", "hand", "--out", "o", "--max-time", "2").code == 0
+    first = (tmp_path / "o" / "steps.jsonl").read_bytes()
+    again = cli("run", "--controller", "hand", "--out", "o", "--max-time", "4")
+    assert again.refused_in_one_line() and "holds a previous run" in again.err, again
+    assert (tmp_path / "o" / "steps.jsonl").read_bytes() == first
+    for _ in range(3):  # the default folder: a fresh one each time, even within one second
+        assert cli("run", "--controller", "hand", "--max-time", "2").code == 0
+    logs = sorted((tmp_path / "runs").glob("run-*/steps.jsonl"))
+    assert len(logs) == 3
+
+
+def test_run_options_are_checked_before_anything_is_written(tmp_path, monkeypatch):
+    from inproc import cli
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "afile").write_text("x")
+    for args in (["--seed", "-1"], ["--seed", str(2**63)], ["--max-time", "nan"], ["--max-time", "-1"],
+                 ["--max-time", "0"], ["--robot", "sim:"], ["--robot", "nope:x"], ["--config", "missing.toml"],
+                 ["--out", "afile/o"], ["--zenoh-config", "missing.json5", "--robot", "zenoh:x"]):
+        before = sorted(p.name for p in tmp_path.iterdir())
+        outcome = cli("run", *args)
+        assert outcome.refused_in_one_line(), (args, outcome)
+        assert sorted(p.name for p in tmp_path.iterdir()) == before, args
