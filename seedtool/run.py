@@ -83,9 +83,10 @@ def make_controller(kind: ControllerKind, ablation: Ablation, seeds: Path | None
     return Network(load(path).antibodies, rng, config, idiotypic=idiotypic, frozen=frozen), path
 
 
-def _out_folder(out: Path | None) -> Path:
-    """The run's folder, created: an explicit --out that holds a previous run is refused; the default
-    runs/run-<time> gets a -2, -3, ... suffix when another run started in the same second."""
+def _out_folder(out: Path | None) -> tuple[Path, Path | None]:
+    """The run's folder, created, and the outermost folder created for it (None: it existed). An explicit
+    --out that holds a previous run is refused; the default runs/run-<time> gets a -2, -3, ... suffix
+    when another run started in the same second."""
     if out is not None:
         taken = [name for name in (LOG, PLOT) if (out / name).exists() or (out / name).is_symlink()]
         if taken:
@@ -95,15 +96,29 @@ def _out_folder(out: Path | None) -> Path:
         base = Path("runs") / f"run-{datetime.now(timezone.utc):%Y%m%dT%H%M%SZ}"
         candidates = [base] + [base.with_name(f"{base.name}-{k}") for k in range(2, 100)]
     for folder in candidates:
+        created = next((p for p in reversed([folder, *folder.parents]) if not p.exists()), None)
         try:
             folder.mkdir(parents=True, exist_ok=out is not None)
-            return folder
+            return folder, created
         except FileExistsError:
             if out is not None:
                 raise UserError(f"--out {out}: exists and is not a folder") from None
         except OSError as err:
             raise UserError(f"--out {folder}: cannot create the folder ({reason(err)})") from None
     raise UserError(f"{candidates[0]} and {len(candidates) - 1} more like it exist already; give --out")
+
+
+def _unmake(folder: Path, created: Path | None) -> None:
+    """Remove the empty folders _out_folder made, when the run never started."""
+    if created is None:
+        return
+    for p in [folder, *folder.parents]:
+        try:
+            p.rmdir()
+        except OSError:
+            return
+        if p == created:
+            return
 
 
 def _json_line(record: dict, step: int) -> str:
@@ -193,7 +208,7 @@ def run(
     ctl, seed_path = make_controller(controller, ablation, seeds, cfg, rng, _world_of(robot))
     if zenoh_config is not None and not zenoh_config.is_file():
         raise UserError(f"--zenoh-config {zenoh_config}: no such file")
-    out = _out_folder(out)
+    out, created = _out_folder(out)
     log_path, plot_path = out / LOG, out / PLOT
 
     introspect = getattr(ctl, "introspect", None)
@@ -201,7 +216,11 @@ def run(
     last = {"t": 0.0, "steps": 0}
     status = None
     failure: BaseException | None = None
-    bot = open_robot(robot, seed=seed, gui=gui, zenoh_config=str(zenoh_config) if zenoh_config else None)
+    try:
+        bot = open_robot(robot, seed=seed, gui=gui, zenoh_config=str(zenoh_config) if zenoh_config else None)
+    except BaseException:
+        _unmake(out, created)  # a robot that cannot be opened leaves nothing behind
+        raise
     has_pose = hasattr(bot, "pose")
     what = controller.value + (f" ({ablation.value})" if controller is ControllerKind.ais else "")
     try:

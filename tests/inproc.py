@@ -22,6 +22,11 @@ class Outcome:
     err: str
     seconds: float
 
+    def failed_in_one_line(self) -> bool:
+        """Exit 2 with one `seedtool: error: ...` line among what stderr says, and no traceback."""
+        errors = [line for line in self.err.splitlines() if line.startswith("seedtool: error: ")]
+        return self.code == 2 and len(errors) == 1 and "Traceback" not in self.err
+
     def refused_in_one_line(self) -> bool:
         """Exit 2 with exactly one line on stderr, `seedtool: error: ...`, and no traceback."""
         lines = self.err.splitlines()

@@ -267,7 +267,7 @@ def test_a_non_finite_state_ends_the_run_in_one_line_and_keeps_a_strict_log(tmp_
     monkeypatch.setattr(Network, "introspect", diverging)
     monkeypatch.chdir(tmp_path)
     outcome = cli("run", "--json", "--out", "o", "--max-time", "60")
-    assert outcome.refused_in_one_line() and "step 5" in outcome.err and "concentration" in outcome.err, outcome
+    assert outcome.failed_in_one_line() and "step 5" in outcome.err and "concentration" in outcome.err, outcome
     summary = json.loads(outcome.out)  # the summary still comes, naming the error
     assert "concentration is not a finite number" in summary["error"] and summary["steps"] == 5
     assert len(_strict_lines(tmp_path / "o" / "steps.jsonl")) == 5

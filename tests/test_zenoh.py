@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import functools
 import json
+import logging
+import math
 import os
 import shutil
 import signal
@@ -461,3 +463,128 @@ def test_a_paced_sim_steps_no_faster_than_its_clock():
         for _ in range(4):
             remote.step()
         assert time.monotonic() - t0 >= 4 * pace - 1e-3
+
+
+# --- hardening: the robot side bounds what one request can do -------------------------------------------
+
+
+class RecordingSim:
+    """A SimRobot (the sim every mock serves) that records the wheel speeds it is given, as ScriptedRobot does."""
+
+    def __init__(self) -> None:
+        from sim.robot import SimRobot
+
+        self.sim = SimRobot("world1", seed=0)
+        self.cond = threading.Condition()
+        self.drives: list[tuple[float, float]] = []
+
+    def __getattr__(self, name):
+        return getattr(self.sim, name)
+
+    def drive(self, left: float, right: float) -> None:
+        self.sim.drive(left, right)
+        with self.cond:
+            self.drives.append((left, right))
+            self.cond.notify_all()
+
+    def wait_for(self, predicate, timeout: float = WAIT_S) -> bool:
+        with self.cond:
+            return self.cond.wait_for(lambda: predicate(self), timeout)
+
+
+@pytest.mark.parametrize("speed", [1e5, 1e300, -1e300, 2.0**64])
+def test_absurd_wheel_speeds_move_the_served_sim_no_faster_than_an_e_puck(speed):
+    """The issue's case: 1e5 moved the robot 1.3 m in one step, 1e300 froze the mock holding its lock.
+    Now the sim clamps, the step is answered at once, later queries are answered and the watchdog acts."""
+    from seeds.robot import MAX_WHEEL_SPEED
+    from sim.epuck import METRES_PER_UNIT
+
+    robot = RecordingSim()
+    server, endpoint = server_on_free_port(robot, "fast")
+    keys = Keys("fast")
+    try:
+        with server, host_session(endpoint) as s:
+            before = robot.pose
+            t0 = time.monotonic()
+            request = msgpack.packb({"host": "h", "seq": 1, "wheels": [speed, speed]})
+            assert [r.ok for r in s.get(keys["step"], payload=request, timeout=WAIT_S)][0] is not None
+            assert time.monotonic() - t0 < WAIT_S
+            assert math.dist(before[:2], robot.pose[:2]) <= MAX_WHEEL_SPEED * METRES_PER_UNIT * IR_PERIOD_S + 1e-9
+            assert [r.ok for r in s.get(keys["status"], timeout=WAIT_S)][0] is not None  # the lock is free
+            assert robot.wait_for(lambda r: r.drives[-1] == (0.0, 0.0), timeout=WHEEL_TIMEOUT_S + WAIT_S)
+    finally:
+        robot.sim.close()
+
+
+def test_table_2_speeds_pass_the_clamp_unchanged():
+    """What the GA's behaviours drive (Table 2: S up to 800, cuts up to 200 %) is inside the e-puck's
+    range, so the clamp never changes a GA run; it only acts beyond 1000 steps/s."""
+    from seeds.behaviours import LIMITS, Behaviour, Side, wheels
+    from seeds.robot import MAX_WHEEL_SPEED
+
+    rng = np.random.default_rng(7)
+    top = 0.0
+    for kind, limits in LIMITS.items():
+        for side in (Side.LEFT, Side.RIGHT):
+            for a in {limits.get("A", (0, 0))[0], limits.get("A", (0, 0))[1]} if "A" in limits else {None}:
+                attrs = {"S": limits["S"][1], "A": a, "D": side if "D" in limits else None}
+                for extra in ("F", "Rf", "Ra"):
+                    if extra in limits:
+                        attrs[extra] = limits[extra][1]
+                b = Behaviour(kind, **attrs)
+                for marker in (None, -1.0, 1.0):
+                    for _ in range(20):
+                        top = max(top, *map(abs, wheels(b, marker, rng)))
+    assert top == 800 < MAX_WHEEL_SPEED
+
+
+def test_the_sim_clamps_and_refuses_non_finite_speeds():
+    from seeds.robot import MAX_WHEEL_SPEED
+    from sim.robot import SimRobot
+
+    a, b = SimRobot("world1", seed=0), SimRobot("world1", seed=0)
+    try:
+        a.drive(1e9, -1e300)
+        b.drive(MAX_WHEEL_SPEED, -MAX_WHEEL_SPEED)
+        a.step()
+        b.step()
+        assert a.pose == b.pose
+        for bad in (float("nan"), float("inf")):
+            with pytest.raises(ValueError, match="not a finite number"):
+                a.drive(bad, 0.0)
+    finally:
+        a.close()
+        b.close()
+
+
+def test_bad_requests_are_logged_in_one_line_at_most_every_few_seconds(monkeypatch, caplog):
+    from bridge import zenoh as bz
+
+    now = [1000.0]
+    monkeypatch.setattr(bz.time, "monotonic", lambda: now[0])
+    throttle = bz._Throttle(every_s=bz.LOG_EVERY_S)
+    caplog.set_level(logging.WARNING, logger="bridge.zenoh")
+    for k in range(500):  # a flood: 500 bad requests in a tenth of a second
+        now[0] += 0.0002
+        throttle.warn("step", f"robot x: refused a step request: bad {k}")
+    now[0] += bz.LOG_EVERY_S
+    throttle.warn("step", "robot x: refused a step request: later")
+    throttle.warn("wheels", "robot x: ignored a wheel command: other kind")
+    messages = [r.getMessage() for r in caplog.records]
+    assert messages == ["robot x: refused a step request: bad 0",
+                        "robot x: refused a step request: later (and 499 more since the last such line)",
+                        "robot x: ignored a wheel command: other kind"]
+
+
+def test_a_malformed_request_is_refused_without_a_traceback(served, caplog):
+    robot, endpoint, _ = served
+    keys = Keys("bot")
+    caplog.set_level(logging.WARNING, logger="bridge.zenoh")
+    with host_session(endpoint) as s:
+        for bad in (b"\xc1", msgpack.packb([1, 2]), msgpack.packb({"wheels": "fast"}), msgpack.packb({"seq": "1"}),
+                    msgpack.packb({"wheels": [1.0]}), msgpack.packb({"wheels": [float("nan"), 1.0]}), b"\x00" * 5000):
+            replies = list(s.get(keys["step"], payload=bad, timeout=WAIT_S))
+            assert len(replies) == 1 and replies[0].ok is None
+            assert "BadRequest" in msgpack.unpackb(replies[0].err.payload.to_bytes())["error"]
+    assert robot.steps == 0
+    assert caplog.records and all(r.exc_info is None and "\n" not in r.getMessage() for r in caplog.records)

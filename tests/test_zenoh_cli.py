@@ -243,3 +243,21 @@ def test_serve_refuses_bad_options():
         zenoh_cmd._serve("sim:world1", "a/b", None, None, None, "lockstep", 0, False)
     with pytest.raises(UserError, match="only a sim robot is paced"):
         zenoh_cmd._serve("serial:/dev/null", "n", None, None, None, "realtime", 0, False)
+
+
+def test_sigterm_ends_the_mock_after_a_hostile_step_request(mock):
+    """The issue's case: after one cmd/step with 1e300 speeds the mock froze and SIGTERM did not end it."""
+    import msgpack
+
+    from bridge.zenoh import Keys
+    from bridge.zenoh import make_config as config
+
+    proc, endpoint, _ = mock
+    with zenoh.open(config(None, role="host", connect=[endpoint])) as s:
+        request = msgpack.packb({"host": "h", "seq": 1, "wheels": [1e300, -1e300]})
+        t0 = time.monotonic()
+        replies = list(s.get(Keys("hil")["step"], payload=request, timeout=REPLY_TIMEOUT_S * 3))
+        assert len(replies) == 1 and replies[0].ok is not None and time.monotonic() - t0 < REPLY_TIMEOUT_S * 3
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(WAIT_S * 3) == 0
+    assert "Traceback" not in proc.err
