@@ -12,6 +12,7 @@ Robot time (watchdog, events) is counted in control periods stepped, in every cl
 
 from __future__ import annotations
 
+import math
 import os
 import pty
 import select
@@ -35,6 +36,7 @@ IDLE_POLL_S = 0.02  # how often a transport without a client is checked for one
 MAX_WAIT_S = 0.05  # longest single wait of the serving loop (how soon stop() is noticed)
 MAX_TICK_LAG = 5  # periods a slow robot may fall behind the realtime clock before the clock gives up on them
 MAX_LINE = 256  # an ASCII request longer than this is cut (the firmware's buffer is finite too)
+MAX_DELAY_MS = 60_000.0  # our choice: a fault delay of a minute is as good as a dead link
 VERSION = "Version 1.2.2 August 2008 GCtronic (seedtool HIL mock, clock {clock})"
 
 
@@ -54,8 +56,8 @@ class Faults:
             p = getattr(self, name)
             if not 0.0 <= p <= 1.0:
                 raise UserError(f"--{name} {p}: a probability in [0, 1] expected")
-        if self.delay_ms < 0:
-            raise UserError(f"--delay-ms {self.delay_ms}: expected >= 0")
+        if not 0 <= self.delay_ms <= MAX_DELAY_MS:
+            raise UserError(f"--delay-ms {self.delay_ms}: expected 0 to {MAX_DELAY_MS}")
         if self.disconnect_after is not None and self.disconnect_after < 0:
             raise UserError(f"--disconnect-after {self.disconnect_after}: expected >= 0")
 
@@ -77,7 +79,7 @@ class Clock:
                 factor = float(text[1:])
             except ValueError:
                 factor = 0.0
-            if factor > 0:
+            if 0 < factor < math.inf:
                 return cls(text, False, IR_PERIOD_S / factor)
         raise UserError(f"--clock {text!r}: expected realtime, lockstep or xN (N times real time, e.g. x10)")
 

@@ -6,6 +6,8 @@ import json
 
 import typer
 
+from seeds.errors import UserError
+
 app = typer.Typer(no_args_is_help=True, help="Benchmarks (JSON on stdout).")
 
 
@@ -18,9 +20,14 @@ def sim(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Speed factor (simulated s per wall s) of the full control loop, per core and on all cores."""
+    from ga.evaluate import MAX_WORKERS
     from sim.bench import speed
     from sim.world import load_world
 
+    if workers > MAX_WORKERS:
+        raise UserError(f"--workers {workers}: at most {MAX_WORKERS} processes")
+    if not 1.0 <= seconds < float("inf"):
+        raise UserError(f"--seconds {seconds}: a finite number >= 1 expected")
     load_world(world)  # a bad world is a one-line error before any process starts
     result = speed(world, episodes=episodes, seconds=seconds, workers=workers or None)
     if as_json:

@@ -139,9 +139,10 @@ def ais(
     from experiments import ais as exp
     from experiments.runner import run_units
 
+    chosen = _split(worlds, exp.WORLDS, "--worlds")
     store, n, backend = _common(out, "ais", workers, backend, scheduler)
     conds, notes = _trial_conditions(seeds)
-    units = exp.units("ais", _split(worlds, exp.WORLDS, "--worlds"), conds, repeats or exp.REPEATS, seed)
+    units = exp.units("ais", chosen, conds, repeats or exp.REPEATS, seed)
     run_units(units, store, backend=backend, workers=n, scheduler=scheduler, progress=_progress(quiet, _episode_line))
     path = exp.write_report(store.out, store.scan("ais"), _header("ais", store, n, backend, seed), notes)
     typer.echo(f"report: {path}")

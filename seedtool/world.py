@@ -7,6 +7,9 @@ from pathlib import Path
 
 import typer
 
+from seeds.errors import UserError
+from seeds.files import reason
+
 
 def world(
     name: str = typer.Argument("world1", help="A built-in world (world1, world2, ...) or a .toml file."),
@@ -20,7 +23,10 @@ def world(
     if png is not None:
         from sim.draw import draw_map
 
-        draw_map(w, png)
+        try:
+            draw_map(w, png)
+        except OSError as err:
+            raise UserError(f"--png {png}: cannot write ({reason(err)})") from None
     info = {"name": w.name, "file": w.source, "rooms": len(w.rooms), "doors": len(w.doors), "markers": len(w.markers),
             "obstacles": len(w.obstacles), "dummies": len(w.dummies), "criteria": w.criteria,
             "png": str(png) if png else None}
