@@ -174,7 +174,7 @@ class _Reader:
             or len(v) != n
             or any(isinstance(e, bool) or not isinstance(e, int | float) or not math.isfinite(e) for e in v)
         ):
-            raise self.fail(key, f"{show(v) if not isinstance(v, list) else _show_list(v)} is not a list of {n} finite numbers")
+            raise self.fail(key, f"{_shown(v)} is not a list of {n} finite numbers")
         for e in v:
             if not lo <= e <= hi:
                 raise self.fail(key, f"{show(e)} is outside {lo:g} to {hi:g}")
@@ -198,7 +198,7 @@ class _Reader:
     def colour(self, default: Colour) -> Colour:
         v = self.get("colour", list(default))
         if not isinstance(v, list) or len(v) != 3 or any(type(e) is not int or not 0 <= e <= 255 for e in v):
-            raise self.fail("colour", f"{show(v) if not isinstance(v, list) else _show_list(v)} is not [r, g, b] with integers 0-255")
+            raise self.fail("colour", f"{_shown(v)} is not [r, g, b] with integers 0-255")
         return tuple(v)
 
     def tables(self, key: str, required: bool = True, limit: int = MAX_ITEMS) -> list[_Reader]:
@@ -227,7 +227,10 @@ class _Reader:
             raise self.fail(show(unknown[0])[1:-1], "unknown key")
 
 
-def _show_list(v: list) -> str:
+def _shown(v) -> str:
+    """A value for a message, a short list with its first items."""
+    if not isinstance(v, list):
+        return show(v)
     return "[" + ", ".join(show(e) for e in v[:4]) + (", ...]" if len(v) > 4 else "]")
 
 

@@ -193,7 +193,9 @@ def test_payloads_are_msgpack_with_timestamps_and_sequence_numbers(served):
     got = threading.Event()
     with host_session(endpoint) as s:
         s.declare_subscriber(keys["proximity"], lambda sample: (readings.append(sample), len(readings) >= 3 and got.set()))
-        statuses = s.declare_subscriber(keys["status"], zenoh.handlers.RingChannel(8))
+        statuses: list = []
+        status_got = threading.Event()
+        s.declare_subscriber(keys["status"], lambda sample: (statuses.append(sample), status_got.set()))
         with ZenohRobot("bot", connect=[endpoint]) as remote:
             before = time.time_ns()
             for _ in range(3):
@@ -206,7 +208,8 @@ def test_payloads_are_msgpack_with_timestamps_and_sequence_numbers(served):
         seqs = [d["seq"] for d in decoded]
         assert seqs == sorted(seqs) and len(set(seqs)) == 3
         assert all(before <= d["stamp"] <= time.time_ns() for d in decoded)
-        status = msgpack.unpackb(statuses.recv().payload.to_bytes())
+        assert status_got.wait(WAIT_S), "no status publication"
+        status = msgpack.unpackb(statuses[0].payload.to_bytes())
         assert Status(**status["status"]) == Status(IR_PERIOD_S, 0, 0, False, False, IR_PERIOD_S)
 
 
