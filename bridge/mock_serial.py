@@ -1,85 +1,23 @@
-"""The hardware-in-the-loop e-puck: any `Robot` (the simulator's) answering advanced sercom on a pty
+"""The hardware-in-the-loop e-puck on advanced sercom: any `Robot` (the simulator's) answering on a pty
 or a loopback TCP socket, with fault injection for tests.
 
 `SercomDevice` is the firmware (requests in, replies out, the robot behind it); `MockSerial` puts it
-on a transport, runs its clock, injects faults and reports the supervisor's events.
-
-Clocks: "realtime" steps the robot every IR_PERIOD_S of wall time, "xN" N times as often, and
-"lockstep" steps it once per proximity read after the first, so a host loop that reads, drives and
-reads again advances the robot one control period per loop, as fast and as reproducibly as it can.
-Robot time (watchdog, events) is counted in control periods stepped, in every clock.
+on a transport, runs its clock, injects faults and reports the supervisor's events (`bridge.mock_link`,
+which has the clocks and the safety rules every mock shares).
 """
 
 from __future__ import annotations
 
-import os
-import pty
-import select
-import socket
-import threading
-import time
-import tty
-from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
-
-import numpy as np
 
 from bridge import sercom
-from seeds.errors import UserError
-from seeds.robot import IR_PERIOD_S, MOTOR_WATCHDOG_S, Robot
+from bridge.mock_link import WATCHDOG_S, Clock, Faults, MockLink, PtyLink, RobotSide, TcpLink
+from seeds.robot import Robot
 
-WATCHDOG_S = MOTOR_WATCHDOG_S  # of robot time
-BANNER_DELAY_S = 0.02  # the banner follows a new connection after this, past pyserial's own input flush
-IDLE_POLL_S = 0.02  # how often a transport without a client is checked for one
-MAX_WAIT_S = 0.05  # longest single wait of the serving loop (how soon stop() is noticed)
-MAX_TICK_LAG = 5  # periods a slow robot may fall behind the realtime clock before the clock gives up on them
+__all__ = ["WATCHDOG_S", "Clock", "Faults", "MockSerial", "SercomDevice"]
+
 MAX_LINE = 256  # an ASCII request longer than this is cut (the firmware's buffer is finite too)
 VERSION = "Version 1.2.2 August 2008 GCtronic (seedtool HIL mock, clock {clock})"
-
-
-@dataclass(frozen=True)
-class Faults:
-    """Faults injected into replies, each drawn per reply from the mock's seeded generator."""
-
-    drop: float = 0.0  # probability that a reply is never sent
-    garble: float = 0.0  # ... that some of its bytes are corrupted
-    truncate: float = 0.0  # ... that it is cut short
-    delay: float = 1.0  # ... that it is held back delay_ms (the link stays first in, first out)
-    delay_ms: float = 0.0
-    disconnect_after: int | None = None  # drop the link for good after this many requests
-
-    def __post_init__(self) -> None:
-        for name in ("drop", "garble", "truncate", "delay"):
-            p = getattr(self, name)
-            if not 0.0 <= p <= 1.0:
-                raise UserError(f"--{name} {p}: a probability in [0, 1] expected")
-        if self.delay_ms < 0:
-            raise UserError(f"--delay-ms {self.delay_ms}: expected >= 0")
-        if self.disconnect_after is not None and self.disconnect_after < 0:
-            raise UserError(f"--disconnect-after {self.disconnect_after}: expected >= 0")
-
-
-@dataclass(frozen=True)
-class Clock:
-    name: str
-    lockstep: bool
-    interval_s: float | None  # wall seconds per control period; None in lock step
-
-    @classmethod
-    def parse(cls, text: str) -> Clock:
-        if text == "lockstep":
-            return cls(text, True, None)
-        if text == "realtime":
-            return cls(text, False, IR_PERIOD_S)
-        if text.startswith("x"):
-            try:
-                factor = float(text[1:])
-            except ValueError:
-                factor = 0.0
-            if factor > 0:
-                return cls(text, False, IR_PERIOD_S / factor)
-        raise UserError(f"--clock {text!r}: expected realtime, lockstep or xN (N times real time, e.g. x10)")
 
 
 def _clamp(steps: int) -> int:
@@ -87,23 +25,16 @@ def _clamp(steps: int) -> int:
     return max(-sercom.MAX_STEPS_S, min(sercom.MAX_STEPS_S, steps))
 
 
-class SercomDevice:
-    """The e-puck firmware's side of the protocol subset, in front of a Robot."""
+class SercomDevice(RobotSide):
+    """The e-puck firmware's side of the protocol subset, in front of a Robot. `speeds` are echoed as
+    commanded, unclipped, as the firmware does."""
+
+    greeting = sercom.BANNER
 
     def __init__(self, robot: Robot, *, clock: Clock, on_event: Callable[[dict], None]) -> None:
-        self.robot = robot
-        self.lockstep = clock.lockstep
         self.version = VERSION.format(clock=clock.name)
-        self.on_event = on_event
-        self.speeds = (0, 0)  # as last commanded (the firmware echoes them unclipped)
         self.camera = sercom.CAMERA_DEFAULT
-        self.time_s = 0.0  # robot time: control periods stepped
-        self.last_wheel_s = 0.0
-        self.prox_reads = 0
-        self.requests = 0
-        self.done = False
-        self._doors = 0
-        self.reset_parser()
+        super().__init__(robot, clock=clock, on_event=on_event)
 
     def reset_parser(self) -> None:
         self._line: bytearray | None = None
@@ -113,49 +44,8 @@ class SercomDevice:
         self._payload = bytearray()
         self._need = 0
 
-    # --- the robot ---
-    def set_speeds(self, left: int, right: int) -> None:
-        self.speeds = (left, right)
-        self.last_wheel_s = self.time_s
-        self._drive(left, right)
-
     def _drive(self, left: int, right: int) -> None:
-        self.robot.drive(sercom.steps_to_units(_clamp(left)), sercom.steps_to_units(_clamp(right)))
-
-    def stop_motors(self) -> None:
-        self.speeds = (0, 0)
-        self._drive(0, 0)
-
-    def tick(self) -> None:
-        """One control period of the robot; then the watchdog stops the motors if WATCHDOG_S has passed."""
-        if self.done:
-            return
-        self.robot.step()
-        self.time_s += IR_PERIOD_S
-        if self.speeds != (0, 0) and self.time_s - self.last_wheel_s >= WATCHDOG_S - 1e-9:
-            self.stop_motors()
-            self.on_event({"event": "watchdog", "time_s": round(self.time_s, 3)})
-        self._supervise()
-
-    def _supervise(self) -> None:
-        status = self.robot.status()
-        if status is None:
-            return
-        facts = {"time_s": round(status.time_s, 3), "doors": status.doors, "collisions": status.collisions}
-        while self._doors < status.doors:
-            self._doors += 1
-            self.on_event({"event": "door", **facts, "doors": self._doors})
-        if status.done:
-            self.done = True
-            self.stop_motors()
-            name = "finished" if status.completed else "time_limit"
-            self.on_event({"event": name, **facts, "t_i": round(status.t_i, 3)})
-
-    def _prox(self) -> tuple[int, ...]:
-        if self.lockstep and self.prox_reads > 0:
-            self.tick()
-        self.prox_reads += 1
-        return self.robot.read().prox
+        super()._drive(_clamp(left), _clamp(right))
 
     def _frame(self) -> bytes:
         mode, width, height, _ = self.camera
@@ -249,116 +139,10 @@ class SercomDevice:
         return b"z,Command not found" + sercom.EOL
 
 
-class _PtyLink:
-    """The master side of a pty; the client opens the slave by path. A client is there while the
-    slave is open (the master stops reporting a hang-up)."""
-
-    def __init__(self) -> None:
-        self.fd, slave = pty.openpty()
-        self.path = os.ttyname(slave)
-        tty.setraw(slave)
-        os.close(slave)
-        os.set_blocking(self.fd, False)
-        self.url = self.path
-
-    def _events(self, timeout: float) -> int:
-        p = select.poll()
-        p.register(self.fd, select.POLLIN)
-        ready = p.poll(timeout * 1000)
-        return ready[0][1] if ready else 0
-
-    def accept(self, timeout: float) -> bool:
-        if self._events(0) & select.POLLHUP:
-            time.sleep(timeout)  # no client: the hang-up is reported at once, so poll slowly
-            return False
-        return True
-
-    def wait(self, timeout: float) -> bool | None:
-        """True: data to read; False: nothing; None: the client went away."""
-        ev = self._events(timeout)
-        if ev & select.POLLIN:
-            return True
-        return None if ev & (select.POLLHUP | select.POLLERR) else False
-
-    def recv(self) -> bytes | None:
-        """The bytes waiting (maybe none), or None if the client went away."""
-        try:
-            return os.read(self.fd, 4096)
-        except BlockingIOError:
-            return b""
-        except OSError:
-            return None
-
-    def send(self, data: bytes) -> bool:
-        try:
-            os.write(self.fd, data)  # a full pty buffer drops the rest, like an overrun UART
-            return True
-        except BlockingIOError:
-            return True
-        except OSError:
-            return False
-
-    def hang_up(self) -> None:
-        pass  # a pty client cannot be thrown off; only closing the pty ends it
-
-    def close(self) -> None:
-        try:
-            os.close(self.fd)
-        except OSError:
-            pass
-
-
-class _TcpLink:
-    """A TCP server on 127.0.0.1 only, one client at a time (pyserial's socket:// is the client)."""
-
-    def __init__(self, port: int) -> None:
-        self.server = socket.create_server(("127.0.0.1", port))
-        self.server.setblocking(False)
-        self.client: socket.socket | None = None
-        self.url = f"socket://127.0.0.1:{self.server.getsockname()[1]}"
-
-    def accept(self, timeout: float) -> bool:
-        if not select.select([self.server], [], [], timeout)[0]:
-            return False
-        try:
-            self.client, _ = self.server.accept()
-        except BlockingIOError:
-            return False
-        self.client.setblocking(True)
-        self.client.settimeout(MAX_WAIT_S)
-        self.client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        return True
-
-    def wait(self, timeout: float) -> bool | None:
-        return bool(select.select([self.client], [], [], timeout)[0])
-
-    def recv(self) -> bytes | None:
-        try:
-            return self.client.recv(4096) or None
-        except (socket.timeout, BlockingIOError):
-            return b""
-        except OSError:
-            return None
-
-    def send(self, data: bytes) -> bool:
-        try:
-            self.client.sendall(data)
-            return True
-        except OSError:
-            return False
-
-    def hang_up(self) -> None:
-        if self.client is not None:
-            self.client.close()
-            self.client = None
-
-    def close(self) -> None:
-        self.hang_up()
-        self.server.close()
-
-
-class MockSerial:
+class MockSerial(MockLink):
     """A simulated e-puck on a pty (url = its path) or, with tcp_port, on socket://127.0.0.1:PORT."""
+
+    name = "mock serial"
 
     def __init__(
         self,
@@ -370,142 +154,9 @@ class MockSerial:
         tcp_port: int | None = None,
         on_event: Callable[[dict], None] | None = None,
     ) -> None:
-        self.clock = Clock.parse(clock) if isinstance(clock, str) else clock
-        self.faults = faults
-        self.rng = np.random.default_rng(seed)
-        self.events: list[dict] = []
-        self.injected = {"drop": 0, "garble": 0, "truncate": 0, "delay": 0}
-        self._on_event = on_event
-        self._cond = threading.Condition()
-        self.device = SercomDevice(robot, clock=self.clock, on_event=self._event)
-        try:
-            self._link = _PtyLink() if tcp_port is None else _TcpLink(tcp_port)
-        except OSError as err:
-            raise UserError(f"mock serial: cannot open {'a pty' if tcp_port is None else f'--tcp {tcp_port}'}: {err}")
-        self.url = self._link.url
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._out: deque[tuple[float, bytes]] = deque()
-        self._last_due = 0.0
-
-    # --- running ---
-    def start(self) -> MockSerial:
-        self._thread = threading.Thread(target=self.serve, name="mock-serial", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5)
-
-    def __enter__(self) -> MockSerial:
-        return self.start()
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
-
-    def serve(self) -> None:
-        """Answer clients until stop() or an injected disconnect; the motors are stopped on the way out."""
-        link, dev = self._link, self.device
-        connected = False
-        next_tick: float | None = None
-        try:
-            while not self._stop.is_set():
-                now = time.monotonic()
-                if not connected:
-                    if not link.accept(IDLE_POLL_S):
-                        continue
-                    connected = True
-                    dev.reset_parser()
-                    self._out.clear()
-                    self._last_due = now + BANNER_DELAY_S
-                    self._out.append((self._last_due, sercom.BANNER))
-                    if next_tick is None and self.clock.interval_s is not None:
-                        next_tick = now + self.clock.interval_s
-                    self._event({"event": "connected"})
-                    continue
-                wake = [now + MAX_WAIT_S]
-                if next_tick is not None:
-                    wake.append(next_tick)
-                if self._out:
-                    wake.append(self._out[0][0])
-                ready = link.wait(max(0.0, min(wake) - now))
-                now = time.monotonic()
-                data = link.recv() if ready else b""
-                if ready is None or data is None:
-                    connected = self._lost_client(link)
-                    continue
-                if data:
-                    for reply in dev.feed(data):
-                        self._queue(reply, now)
-                    limit = self.faults.disconnect_after
-                    if limit is not None and dev.requests >= limit:
-                        self._flush(now + 1e9)
-                        self._event({"event": "link_dropped", "after_requests": dev.requests})
-                        return
-                if not self._flush(now):
-                    connected = self._lost_client(link)
-                    continue
-                if next_tick is not None and now >= next_tick:
-                    dev.tick()
-                    next_tick += self.clock.interval_s
-                    if now - next_tick > MAX_TICK_LAG * self.clock.interval_s:
-                        next_tick = now
-        finally:
-            dev.stop_motors()
-            link.close()
-            self._event({"event": "stopped", "time_s": round(dev.time_s, 3)})
-
-    def _lost_client(self, link) -> bool:
-        link.hang_up()
-        self.device.stop_motors()
-        self._out.clear()
-        self._event({"event": "disconnected"})
-        return False
-
-    def _queue(self, reply: bytes, now: float) -> None:
-        f = self.faults
-        u = self.rng.random(4)  # always four draws per reply, so a seed replays the same faults
-        if u[0] < f.drop:
-            self.injected["drop"] += 1
-            return
-        if u[1] < f.garble:
-            self.injected["garble"] += 1
-            reply = self._garble(reply)
-        if u[2] < f.truncate and len(reply) > 1:
-            self.injected["truncate"] += 1
-            reply = reply[: int(self.rng.integers(0, len(reply)))]
-        delay = 0.0
-        if f.delay_ms > 0 and u[3] < f.delay:
-            self.injected["delay"] += 1
-            delay = f.delay_ms / 1000.0
-        self._last_due = max(now + delay, self._last_due)
-        self._out.append((self._last_due, reply))
-
-    def _garble(self, reply: bytes) -> bytes:
-        data = np.frombuffer(reply, dtype=np.uint8).copy()
-        hit = self.rng.random(len(data)) < 0.25
-        hit[int(self.rng.integers(0, len(data)))] = True
-        data[hit] ^= self.rng.integers(1, 256, size=int(hit.sum()), dtype=np.uint8)
-        return data.tobytes()
-
-    def _flush(self, now: float) -> bool:
-        while self._out and self._out[0][0] <= now:
-            if not self._link.send(self._out.popleft()[1]):
-                return False
-        return True
-
-    # --- events ---
-    def _event(self, event: dict) -> None:
-        with self._cond:
-            self.events.append(event)
-            self._cond.notify_all()
-        if self._on_event is not None:
-            self._on_event(event)
-
-    def wait_event(self, name: str, timeout: float) -> dict | None:
-        """The first event called `name`, waiting up to timeout seconds for it."""
-        with self._cond:
-            self._cond.wait_for(lambda: any(e["event"] == name for e in self.events), timeout)
-            return next((e for e in self.events if e["event"] == name), None)
+        super().__init__(
+            lambda **kw: SercomDevice(robot, **kw),
+            PtyLink if tcp_port is None else lambda: TcpLink(tcp_port),
+            clock=clock, faults=faults, seed=seed, on_event=on_event,
+            where="a pty" if tcp_port is None else f"--tcp {tcp_port}",
+        )

@@ -3,12 +3,11 @@
 The port is opened with `serial.serial_for_url`, so a device (`/dev/rfcomm0`), `socket://host:port`
 and `rfc2217://host:port` all work. Every read has a timeout. A missing, short or garbled reply is
 retried after a resync (see `_resync`); a dead port is reopened; if the robot cannot be reached
-again within `reconnect_s`, `LinkLost` is raised. Nothing here can block forever.
+again within `reconnect_s`, `LinkLost` is raised (`bridge.link`). Nothing here can block forever.
 """
 
 from __future__ import annotations
 
-import math
 import re
 import time
 
@@ -16,22 +15,19 @@ import numpy as np
 import serial
 
 from bridge import sercom
+from bridge.link import RECONNECT_S, RETRIES, EpuckLink
 from bridge.sercom import BadReply
 from seeds.errors import LinkLost, UserError
-from seeds.robot import IR_PERIOD_S, Observation, Status
+from seeds.robot import Observation
 from seeds.vision import CAMERA_HEIGHT, CAMERA_WIDTH
 
 READ_TIMEOUT_S = 0.5  # a reply must arrive within this; a Bluetooth round trip takes tens of ms
-RETRIES = 3  # resends of one request (each after a resync) before the link is declared lost
-RECONNECT_S = 3.0  # how long a dead port is reopened before LinkLost ("within a few seconds", issue 6)
 BANNER_QUIET_S = 0.1  # the welcome banner is over once the port has been silent this long...
 BANNER_MAX_S = 1.0  # ...or after this long in any case
 DRAIN_MAX = 4  # a resync drops late bytes until the port is silent for `timeout`, for at most this many timeouts
-REOPEN_PAUSE_S = 0.1  # between attempts to reopen a dead port
 # Zeros finish a half-received binary chain (the largest payload is 4 bytes, then the 0 that ends it;
 # an idle robot ignores 0 bytes); the CR finishes a half-received ASCII line.
 RESYNC_PREAMBLE = bytes(5) + sercom.REQUEST_EOL
-_TICK_SLACK = 1e-6  # absorb float round-off when snapping the host clock to control periods
 MODES = ("binary", "ascii")
 
 try:  # a vanished pty or USB adapter makes pyserial's flush raise termios.error, which is no OSError
@@ -47,15 +43,17 @@ def _reply_pattern(letter: str, numeric: bool) -> re.Pattern[bytes]:
     return re.compile(re.escape(letter.lower().encode()) + fields + rb"\r\n$")
 
 
-class SerialEpuck:
+class SerialEpuck(EpuckLink):
     """An e-puck speaking advanced sercom on `port_url`.
 
     mode: "binary" reads the IR with -N and drives with -D chained with -E (the echo of the speeds is the
     acknowledgement); "ascii" uses `N` and `D,l,r`. The camera is always read with binary -I (ASCII
-    has no pixel command). period: the control period step() waits for on the host clock; 0 means
-    "do not wait" (for a lock-step mock), and then t counts control periods instead of host seconds.
-    None (the default): IR_PERIOD_S, or 0 if the robot is a HIL mock announcing a lock-step clock.
+    has no pixel command). period: as in `bridge.link.EpuckLink`; a HIL mock announces a lock-step clock
+    in its `V` reply.
     """
+
+    kind = "serial"
+    port_errors = PORT_ERRORS
 
     def __init__(
         self,
@@ -71,36 +69,23 @@ class SerialEpuck:
     ) -> None:
         if mode not in MODES:
             raise UserError(f"serial mode {mode!r}: expected one of {', '.join(MODES)}")
-        if (period is not None and period < 0) or timeout <= 0 or retries < 0:
-            raise UserError(f"serial {port_url}: period >= 0, timeout > 0 and retries >= 0 expected")
-        self.url = port_url
+        super().__init__(port_url, period=period, timeout=timeout, retries=retries, reconnect_s=reconnect_s)
         self.mode = mode
-        self.timeout = timeout
-        self.retries = retries
-        self.reconnect_s = reconnect_s
         self.baudrate = baudrate
         self.camera_request = camera
         self.camera: tuple[int, int, int] = camera[:3]  # (mode, width, height) as the robot reports it
         self.banner = b""  # what was flushed at the last (re)connect
         self.version = ""
-        self.faults = 0  # bad replies survived
-        self.reconnects = 0
         self._port: serial.SerialBase | None = None
-        self._closed = False
-        self._lost_since: float | None = None
-        self._steps = 0
         try:
             self._connect()
         except (*PORT_ERRORS, ValueError) as err:
-            self._close_port()
+            self._close_link()
             raise UserError(f"serial port {port_url}: cannot open: {err}") from None
         except LinkLost as err:
-            self._close_port()
+            self._close_link()
             raise LinkLost(f"{err} (is the robot on, its selector on advanced sercom?)") from None
-        if period is None:
-            period = 0.0 if sercom.LOCKSTEP_TAG in self.version else IR_PERIOD_S
-        self.period = period
-        self._t0 = time.monotonic()
+        self._start_clock()
 
     # --- Robot ---
     def read(self) -> Observation:
@@ -129,46 +114,17 @@ class SerialEpuck:
         else:
             self._call("D", lambda: self._ascii("D", *steps))
 
-    def step(self) -> None:
-        self._steps += 1
-        if self.period > 0:
-            next_tick = self._t0 + (self._tick() + 1) * self.period
-            time.sleep(max(0.0, next_tick - time.monotonic()))
+    # --- the link ---
+    def _lockstep(self) -> bool:
+        return sercom.LOCKSTEP_TAG in self.version
 
-    def status(self) -> Status | None:
-        return None
-
-    def close(self) -> None:
-        """Stop the motors (`S`), whatever happened before, and release the port."""
-        if self._closed:
-            return
-        self._closed = True
-        try:
-            if self._port is None or not self._port.is_open:
-                self._port = self._open_port()
-            self._port.reset_input_buffer()
-            self._port.write(RESYNC_PREAMBLE + sercom.ascii_request("S"))
-            self._read_line("S")
-        except Exception:  # best effort: the link may be gone for good
-            pass
-        finally:
-            self._close_port()
-
-    def __enter__(self) -> SerialEpuck:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-    # --- time ---
-    def _tick(self) -> int:
-        return math.floor((time.monotonic() - self._t0) / self.period + _TICK_SLACK)
-
-    def _now(self) -> float:
-        """Seconds since connect at the start of this control period (lock-step: periods stepped)."""
-        if self.period > 0:
-            return self._tick() * self.period
-        return self._steps * IR_PERIOD_S
+    def _stop_motors(self) -> None:
+        """`S`, on the port reopened if it must be."""
+        if self._port is None or not self._port.is_open:
+            self._port = self._open_port()
+        self._port.reset_input_buffer()
+        self._port.write(RESYNC_PREAMBLE + sercom.ascii_request("S"))
+        self._read_line("S")
 
     # --- connection ---
     def _open_port(self) -> serial.SerialBase:
@@ -201,7 +157,7 @@ class SerialEpuck:
             port.timeout = self.timeout
         return bytes(got)
 
-    def _close_port(self) -> None:
+    def _close_link(self) -> None:
         if self._port is not None:
             try:
                 self._port.close()
@@ -209,52 +165,7 @@ class SerialEpuck:
                 pass
             self._port = None
 
-    def _reconnect(self, err: Exception) -> None:
-        """Reopen a dead port until it answers again; LinkLost once reconnect_s have passed."""
-        if self._lost_since is None:
-            self._lost_since = time.monotonic()
-        last: Exception = err
-        while True:
-            self._close_port()
-            if time.monotonic() - self._lost_since > self.reconnect_s:
-                retry = "" if last is err else f"; last try: {last}"
-                raise LinkLost(
-                    f"serial link to {self.url} lost ({err}) and not re-established within "
-                    f"{self.reconnect_s:g} s{retry}"
-                )
-            try:
-                self._connect()
-                self.reconnects += 1
-                return
-            except (*PORT_ERRORS, LinkLost) as again:
-                last = again
-                time.sleep(REOPEN_PAUSE_S)
-
     # --- requests ---
-    def _call(self, what: str, once):
-        """once() with resends; a dead port is reopened (bounded by reconnect_s)."""
-        if self._closed:
-            raise UserError(f"serial e-puck {self.url}: used after close()")
-        while True:
-            try:
-                result = self._attempt(what, once)
-                self._lost_since = None
-                return result
-            except PORT_ERRORS as err:
-                self._reconnect(err)
-
-    def _attempt(self, what: str, once):
-        last: BadReply | None = None
-        for attempt in range(self.retries + 1):
-            try:
-                return once()
-            except BadReply as err:
-                last = err
-                self.faults += 1
-                if attempt < self.retries:
-                    self._resync()
-        raise LinkLost(f"{self.url}: no valid reply to {what} after {self.retries + 1} tries ({last})")
-
     def _resync(self) -> None:
         """Finish whatever half-request the robot holds, let late replies arrive and drop them, then
         wait for the reply to a probe: the link is first in, first out, so whatever is still stale
