@@ -14,7 +14,7 @@ import time
 
 from bridge.sercom import BadReply
 from seeds.errors import LinkLost, UserError
-from seeds.robot import IR_PERIOD_S, Status
+from seeds.robot import IR_PERIOD_S, Observation, Status
 
 RETRIES = 3  # resends of one request (each after a resync) before the link is declared lost
 RECONNECT_S = 3.0  # how long a dead link is reopened before LinkLost ("within a few seconds", issue 6)
@@ -33,8 +33,9 @@ class EpuckLink:
     kind = "e-puck"  # names the link in messages: "serial", "wifi", "pipuck"
     port_errors: tuple[type[BaseException], ...] = (OSError,)
 
-    def __init__(self, url: str, *, period: float | None, timeout: float, retries: int, reconnect_s: float) -> None:
-        if (period is not None and period < 0) or timeout <= 0 or retries < 0:
+    def __init__(self, url: str, *, period: float | None, timeout: float | None, retries: int,
+                 reconnect_s: float) -> None:
+        if (period is not None and period < 0) or (timeout is not None and timeout <= 0) or retries < 0:
             raise UserError(f"{self.kind} {url}: period >= 0, timeout > 0 and retries >= 0 expected")
         self.url = url
         self.timeout = timeout
@@ -48,6 +49,7 @@ class EpuckLink:
         self._lost_since: float | None = None
         self._steps = 0
         self._t0 = time.monotonic()
+        self._first: tuple[int, ...] | None = None  # the connect probe's reading, if the link takes one
 
     def _start_clock(self) -> None:
         """Call once connected: settles period=None and starts the control clock."""
@@ -56,6 +58,13 @@ class EpuckLink:
         self._t0 = time.monotonic()
 
     # --- Robot ---
+    def _observe(self, ask) -> Observation:
+        """This period's reading: the connect probe's while no period has been stepped yet, else ask()."""
+        first, self._first = self._first, None
+        if first is not None and self._steps == 0:
+            return Observation(self._now(), first)
+        return Observation(self._now(), self._call("sensors", ask))
+
     def step(self) -> None:
         self._steps += 1
         if self.period > 0:

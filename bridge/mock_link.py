@@ -30,6 +30,7 @@ import numpy as np
 from bridge import sercom
 from seeds.errors import UserError
 from seeds.robot import IR_PERIOD_S, MOTOR_WATCHDOG_S, Robot
+from seeds.vision import paper_window
 
 WATCHDOG_S = MOTOR_WATCHDOG_S  # of robot time
 GREETING_DELAY_S = 0.02  # a greeting follows a new connection after this, past pyserial's own input flush
@@ -151,6 +152,16 @@ class RobotSide:
             self.tick()
         self.prox_reads += 1
         return self.robot.read().prox
+
+
+def camera_frame(view: np.ndarray, width: int, height: int, fov: float) -> np.ndarray:
+    """A width x height RGB frame of horizontal field `fov` whose `seeds.vision.paper_view` is `view`
+    (the sim's own paper-sized frame): each of its pixels a k x k block of the central window, the
+    rest grey, so the real robot's downscale sees exactly what the sim sees."""
+    x0, y0, k = paper_window(width, height, fov)
+    frame = np.full((height, width, 3), 128, np.uint8)
+    frame[y0 : y0 + k * view.shape[0], x0 : x0 + k * view.shape[1]] = view.repeat(k, axis=0).repeat(k, axis=1)
+    return frame
 
 
 class FaultDraws:

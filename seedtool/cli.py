@@ -32,7 +32,7 @@ def _root(
 
 
 def _register() -> None:
-    from seedtool import bench, evolve, experiment, run, serial_cmd, validate, world, zenoh_cmd
+    from seedtool import bench, evolve, experiment, mock_cmd, run, serial_cmd, validate, world, zenoh_cmd
 
     app.command("validate")(validate.validate)
     app.command("evolve")(evolve.evolve)
@@ -43,6 +43,7 @@ def _register() -> None:
     app.command("serve")(zenoh_cmd.serve)
     mock_app = typer.Typer(no_args_is_help=True, help="Hardware-in-the-loop e-pucks backed by the simulator.")
     mock_app.command("serial")(serial_cmd.mock_serial)
+    mock_app.command("wifi")(mock_cmd.mock_wifi)
     mock_app.command("zenoh")(zenoh_cmd.mock_zenoh)
     app.add_typer(mock_app, name="mock")
     app.add_typer(experiment.app, name="experiment")

@@ -40,9 +40,9 @@ def _serve(robot_spec: str, name: str, zenoh_config: Path | None, listen: list[s
 
     Keys(name)  # check the name before opening the robot
     pace = _pace(clock)
-    kind = robot_spec.partition(":")[0]
+    kind = robot_spec.partition(":")[0].partition(",")[0]
     if kind == "zenoh":
-        raise UserError(f"--robot {robot_spec}: already on zenoh; serve a sim:WORLD or serial:PORT robot")
+        raise UserError(f"--robot {robot_spec}: already on zenoh; serve a sim, serial, wifi or pipuck robot")
     if kind != "sim" and pace > 0:
         raise UserError(f"--clock {clock}: only a sim robot is paced; a {kind} robot keeps its own time")
     if seed < 0:
@@ -61,7 +61,7 @@ def _serve(robot_spec: str, name: str, zenoh_config: Path | None, listen: list[s
 
 
 def serve(
-    robot: str = typer.Option("sim:world1", "--robot", help="The robot to serve: serial:PORT or sim:WORLD."),
+    robot: str = typer.Option("sim:world1", "--robot", help="The robot to serve: sim:WORLD, serial:PORT, wifi:HOST[:PORT] or pipuck[:BUS][,OPTIONS] (as for run)."),
     name: str = typer.Option(DEFAULT_NAME, "--name", help="Its name on zenoh: hosts drive it as --robot zenoh:NAME."),
     zenoh_config: Path = typer.Option(None, "--zenoh-config", help="A zenoh JSON5 config file (default: "
                                       "$ZENOH_CONFIG, else loopback only, tcp/127.0.0.1:7447)."),
