@@ -133,12 +133,17 @@ class PiPuckEpuck(EpuckLink):
         self.speeds = (0, 0)  # steps/s, written with every transaction
         self._camera = self._open_camera(camera)
         try:
-            self._first = self._connect()
+            try:
+                self._connect()
+            except (FileNotFoundError, PermissionError):
+                raise
+            except OSError as err:  # a NACK or a timeout may pass: try again for reconnect_s
+                self._reconnect(err)
         except (FileNotFoundError, PermissionError) as err:
             self._release()
             raise UserError(f"pipuck: cannot open I2C bus {bus} ({err.strerror or err}); is I2C enabled and "
                             "is this a Pi-puck (docs/pipuck.md)?") from None
-        except (OSError, LinkLost) as err:
+        except LinkLost as err:
             self._release()
             raise LinkLost(f"pipuck: no e-puck2 answers at {address:#04x} on {self.url} ({err}); is the robot "
                            "on and its firmware current?") from None
@@ -167,10 +172,11 @@ class PiPuckEpuck(EpuckLink):
         self._release()
 
     # --- the link ---
-    def _connect(self) -> tuple[int, ...]:
+    def _connect(self) -> None:
+        """Open the bus if it is ours and probe the robot; the probe's reading serves the first read()."""
         if self._bus is None:
             self._bus = SMBus(self._bus_spec)
-        return self._attempt("sensors", self._sensors)
+        self._first = self._attempt("sensors", self._sensors)
 
     def _close_link(self) -> None:
         if self._bus_spec is not None and self._bus is not None:  # a bus we opened is reopened on reconnect

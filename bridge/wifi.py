@@ -111,7 +111,7 @@ class WifiEpuck(EpuckLink):
         self._sock: socket.socket | None = None
         self._tag = False
         try:
-            self._first = self._connect()
+            self._connect()
         except socket.gaierror as err:
             raise UserError(f"wifi:{self.url}: unknown host ({err.strerror or err})") from None
         except OSError as err:
@@ -139,10 +139,11 @@ class WifiEpuck(EpuckLink):
         self._call("actuators", lambda: self._send(0))
 
     # --- the link ---
-    def _connect(self) -> tuple[int, ...]:
-        """Open the connection and ask for the sensors: the robot must answer like an e-puck2."""
+    def _connect(self) -> None:
+        """Open the connection and ask for the sensors: the robot must answer like an e-puck2 (the
+        reading serves the first read())."""
         self._open()
-        return self._attempt("sensors", self._sensors)
+        self._first = self._attempt("sensors", self._sensors)
 
     def _open(self) -> None:
         self._close_link()
