@@ -103,11 +103,11 @@ def test_hand_controller_reaches_the_finish_through_a_pty():  # binary mode; asc
 
 
 class _Mock:
-    """`seedtool mock serial` as a subprocess; its stdout lines are collected by a thread."""
+    """`seedtool mock serial` (or `mock wifi`) as a subprocess; its stdout lines are collected by a thread."""
 
-    def __init__(self, *args: str) -> None:
+    def __init__(self, *args: str, kind: str = "serial") -> None:
         self.proc = subprocess.Popen(
-            [SEEDTOOL, "mock", "serial", "--world", "world1", *args],
+            [SEEDTOOL, "mock", kind, "--world", "world1", *args],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )
         self.lines: queue.Queue[str] = queue.Queue()
