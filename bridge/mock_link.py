@@ -413,10 +413,11 @@ class MockLink:
                 if ready is None or data is None:
                     connected = self._lost_client(link)
                     continue
-                if data:
-                    for reply in dev.feed(data):
+                limit = self.faults.disconnect_after
+                # with a disconnect to come, byte by byte: it falls after exactly `limit` requests
+                for chunk in [data] if limit is None else [data[i : i + 1] for i in range(len(data))]:
+                    for reply in dev.feed(chunk):
                         self._queue(reply, now)
-                    limit = self.faults.disconnect_after
                     if limit is not None and dev.requests >= limit:
                         self._flush(now + 1e9)
                         self._event({"event": "link_dropped", "after_requests": dev.requests})

@@ -9,6 +9,7 @@ import functools
 import json
 import subprocess
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -144,9 +145,12 @@ class _Wheels(ToyRobot):
     def __init__(self) -> None:
         super().__init__()
         self.cond = threading.Condition()
+        self.changed_at = 0.0  # monotonic time of the last change of the wheels
 
     def drive(self, left: float, right: float) -> None:
         with self.cond:
+            if (left, right) != self.wheels:
+                self.changed_at = time.monotonic()
             super().drive(left, right)
             self.cond.notify_all()
 
@@ -162,13 +166,15 @@ def _watchdog_through_zenoh(toy: _Wheels, name: str, endpoint: str) -> None:
         host.drive(300.0, 300.0)
         host.step()
         assert toy.wait(moving=True), "the wheel command never reached the robot"
+        started = toy.changed_at
         assert toy.wait(moving=False), f"the motors still ran {WAIT_S} s after the last command"
+        assert toy.changed_at - started >= WHEEL_TIMEOUT_S - 0.05  # zenoh's watchdog, not a mock's
         assert host.info["wheel_timeout_s"] == WHEEL_TIMEOUT_S
 
 
 def test_seedtool_serve_puts_a_wifi_epuck_on_zenoh_with_the_watchdog():
     toy, endpoint = _Wheels(), free_endpoint()
-    with MockWifi(toy, clock="x5") as mock:
+    with MockWifi(toy) as mock:  # lock step: the mock's own watchdog cannot run out here
         serve = subprocess.Popen([SEEDTOOL, "serve", "--robot", f"wifi:{mock.url}", "--name", "wifi-bot",
                                   "--listen", endpoint], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
@@ -177,7 +183,8 @@ def test_seedtool_serve_puts_a_wifi_epuck_on_zenoh_with_the_watchdog():
             _watchdog_through_zenoh(toy, "wifi-bot", endpoint)
         finally:
             serve.terminate()
-            assert serve.wait(timeout=10) == 0, serve.stderr.read()
+            assert serve.wait(timeout=10) == 0
+        assert "motors stopped: no wheel command for 0.5 s" in serve.stderr.read()
         assert toy.wheels == (0.0, 0.0) and mock.device.speeds == (0, 0)
 
 

@@ -209,16 +209,27 @@ def test_reconnects_to_a_robot_that_comes_back():
 
 
 # --- the mock's safety ---
+class _Recording(ToyRobot):
+    def __init__(self) -> None:
+        super().__init__()
+        self.history: list[tuple[float, float]] = []
+
+    def drive(self, left: float, right: float) -> None:
+        super().drive(left, right)
+        self.history.append((left, right))
+
+
 def test_watchdog_stops_the_motors_500_ms_after_the_last_packet():
-    toy = ToyRobot()
+    toy = _Recording()
     with MockWifi(toy, clock="x20") as mock:
         robot = WifiEpuck("127.0.0.1", mock.port, period=0)
         robot.drive(300, 300)  # then silence: no packet at all
         event = mock.wait_event("watchdog", 5.0)
         assert event is not None and event["time_s"] >= WATCHDOG_S and toy.wheels == (0.0, 0.0)
+        stopped = len(toy.history)
         robot.drive(300, 300)
-        robot.read()  # after the drive packet
-        assert toy.wheels[0] > 0
+        robot.read()  # after the drive packet: the motors ran again (until the next watchdog)
+        assert any(left > 0 for left, _ in toy.history[stopped:])
         robot.close()
 
 
