@@ -10,43 +10,16 @@ the figures are the driver, the transaction's encoding and checksums, and the mo
 
 import json
 import sys
-import time
-
-import numpy as np
 
 from bridge.mock_pipuck import MockPiPuck
 from bridge.pipuck import PiPuckEpuck
-from seeds.antigens import Perception
-from serial_roundtrip import WARM_UP, StandIn
+from serial_roundtrip import StandIn, time_steps
 
 
 def round_trips(loops: int) -> dict:
     mock = MockPiPuck(StandIn())
-    robot = PiPuckEpuck(mock.bus, camera=mock.camera, period=0)
-    perception = Perception()
-    times = []
-    for k in range(WARM_UP + loops):
-        start = time.perf_counter()
-        sensed = perception.update(robot.read().prox)  # decision: Table 1's antigen, then a wheel pair
-        robot.drive(*((300.0, -300.0) if sensed.antigen.is_obstacle else (500.0, 500.0)))
-        if k >= WARM_UP:
-            times.append(time.perf_counter() - start)
-    frame_start = time.perf_counter()
-    for _ in range(100):
-        robot.look()
-    frame_ms = (time.perf_counter() - frame_start) * 10.0
-    robot.close()
-    ms = np.array(times) * 1000.0
-    return {
-        "bench": "pipuck_roundtrip",
-        "transport": "fake i2c bus (in process)",
-        "loops": loops,
-        "median_ms": round(float(np.median(ms)), 3),
-        "p99_ms": round(float(np.percentile(ms, 99)), 3),
-        "max_ms": round(float(ms.max()), 3),
-        "camera_frame_ms": round(frame_ms, 3),
-        "faults": robot.faults,
-    }
+    figures = time_steps(PiPuckEpuck(mock.bus, camera=mock.camera, period=0), loops)
+    return {"bench": "pipuck_roundtrip", "transport": "fake i2c bus (in process)", "loops": loops, **figures}
 
 
 if __name__ == "__main__":

@@ -50,39 +50,43 @@ def serve(transport: str) -> None:
         sys.stdin.read()
 
 
-def round_trips(transport: str, mode: str, loops: int) -> dict:
-    mock = subprocess.Popen([sys.executable, __file__, "--serve", transport], stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, text=True)
-    try:
-        robot = SerialEpuck(mock.stdout.readline().strip(), period=0, mode=mode)
-        perception = Perception()
-        times = []
-        for k in range(WARM_UP + loops):
-            start = time.perf_counter()
-            sensed = perception.update(robot.read().prox)  # decision: Table 1's antigen, then a wheel pair
-            robot.drive(*((300.0, -300.0) if sensed.antigen.is_obstacle else (500.0, 500.0)))
-            if k >= WARM_UP:
-                times.append(time.perf_counter() - start)
-        frame_start = time.perf_counter()
-        for _ in range(100):
-            robot.look()
-        frame_ms = (time.perf_counter() - frame_start) * 10.0
-        robot.close()
-    finally:
-        mock.stdin.close()
-        mock.wait(timeout=10)
+def time_steps(robot, loops: int) -> dict:
+    """Each link's figures: `loops` control steps (read, Table 1's antigen, drive) timed after WARM_UP
+    untimed ones, then 100 camera frames; the robot is closed after."""
+    perception = Perception()
+    times = []
+    for k in range(WARM_UP + loops):
+        start = time.perf_counter()
+        sensed = perception.update(robot.read().prox)  # decision: Table 1's antigen, then a wheel pair
+        robot.drive(*((300.0, -300.0) if sensed.antigen.is_obstacle else (500.0, 500.0)))
+        if k >= WARM_UP:
+            times.append(time.perf_counter() - start)
+    frame_start = time.perf_counter()
+    for _ in range(100):
+        robot.look()
+    frame_ms = (time.perf_counter() - frame_start) * 10.0
+    robot.close()
     ms = np.array(times) * 1000.0
     return {
-        "bench": "serial_roundtrip",
-        "transport": "pty" if transport == "pty" else "socket://127.0.0.1",
-        "mode": mode,
-        "loops": loops,
         "median_ms": round(float(np.median(ms)), 3),
         "p99_ms": round(float(np.percentile(ms, 99)), 3),
         "max_ms": round(float(ms.max()), 3),
         "camera_frame_ms": round(frame_ms, 3),
         "faults": robot.faults,
     }
+
+
+def round_trips(transport: str, mode: str, loops: int) -> dict:
+    mock = subprocess.Popen([sys.executable, __file__, "--serve", transport], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        robot = SerialEpuck(mock.stdout.readline().strip(), period=0, mode=mode)
+        figures = time_steps(robot, loops)
+    finally:
+        mock.stdin.close()
+        mock.wait(timeout=10)
+    return {"bench": "serial_roundtrip", "transport": "pty" if transport == "pty" else "socket://127.0.0.1",
+            "mode": mode, "loops": loops, **figures}
 
 
 if __name__ == "__main__":

@@ -9,14 +9,10 @@ loop is read() (one packet out, the 105-byte sensor reply back) and drive() (one
 import json
 import subprocess
 import sys
-import time
-
-import numpy as np
 
 from bridge.mock_wifi import MockWifi
 from bridge.wifi import WifiEpuck
-from seeds.antigens import Perception
-from serial_roundtrip import WARM_UP, StandIn
+from serial_roundtrip import StandIn, time_steps
 
 
 def serve() -> None:
@@ -31,34 +27,11 @@ def round_trips(loops: int) -> dict:
                             text=True)
     try:
         host, port = mock.stdout.readline().strip().rsplit(":", 1)
-        robot = WifiEpuck(host, int(port), period=0)
-        perception = Perception()
-        times = []
-        for k in range(WARM_UP + loops):
-            start = time.perf_counter()
-            sensed = perception.update(robot.read().prox)  # decision: Table 1's antigen, then a wheel pair
-            robot.drive(*((300.0, -300.0) if sensed.antigen.is_obstacle else (500.0, 500.0)))
-            if k >= WARM_UP:
-                times.append(time.perf_counter() - start)
-        frame_start = time.perf_counter()
-        for _ in range(100):
-            robot.look()
-        frame_ms = (time.perf_counter() - frame_start) * 10.0
-        robot.close()
+        figures = time_steps(WifiEpuck(host, int(port), period=0), loops)
     finally:
         mock.stdin.close()
         mock.wait(timeout=10)
-    ms = np.array(times) * 1000.0
-    return {
-        "bench": "wifi_roundtrip",
-        "transport": "tcp://127.0.0.1",
-        "loops": loops,
-        "median_ms": round(float(np.median(ms)), 3),
-        "p99_ms": round(float(np.percentile(ms, 99)), 3),
-        "max_ms": round(float(ms.max()), 3),
-        "camera_frame_ms": round(frame_ms, 3),
-        "faults": robot.faults,
-    }
+    return {"bench": "wifi_roundtrip", "transport": "tcp://127.0.0.1", "loops": loops, **figures}
 
 
 if __name__ == "__main__":
