@@ -131,10 +131,12 @@ def test_seedtool_run_over_wifi_reaches_the_finish_and_a_dropped_link_exits_3(tm
         mock.stop()
 
 
-def test_seedtool_pipuck_without_i2c_or_camera_is_one_line(tmp_path):
+def test_bad_pipuck_and_mock_wifi_input_is_one_line(tmp_path):
     for args in (["run", "--robot", "pipuck:97,camera=none", "--max-time", "1", "--out", str(tmp_path)],
                  ["serve", "--robot", "pipuck:97,camera=none"],
-                 ["run", "--robot", "pipuck,fov=400", "--out", str(tmp_path)]):
+                 ["run", "--robot", "pipuck,fov=400", "--out", str(tmp_path)],
+                 ["mock", "wifi", "--port", "70000"],
+                 ["mock", "wifi", "--garble", "2"]):
         done = subprocess.run([SEEDTOOL, *args], capture_output=True, text=True, timeout=60)
         assert done.returncode == 2 and done.stderr.count("\n") == 1 and "Traceback" not in done.stderr, done.stderr
 

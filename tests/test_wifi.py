@@ -36,6 +36,16 @@ def _recv(sock: socket.socket, n: int) -> bytes:
     return data
 
 
+class _Recording(ToyRobot):
+    def __init__(self) -> None:
+        super().__init__()
+        self.history: list[tuple[float, float]] = []
+
+    def drive(self, left: float, right: float) -> None:
+        super().drive(left, right)
+        self.history.append((left, right))
+
+
 # --- the packets ---
 def test_packet_layouts():
     packet = wifi.command(-2, 513, wifi.REQUEST_SENSORS)
@@ -77,7 +87,7 @@ def test_the_mock_answers_byte_for_byte():
 
 # --- the driver ---
 def test_driver_reads_drives_looks():
-    toy = ToyRobot()
+    toy = _Recording()
     with MockWifi(toy) as mock:
         robot = WifiEpuck("127.0.0.1", mock.port)
         assert isinstance(robot, Robot) and robot.period == 0 and robot.status() is None
@@ -89,9 +99,11 @@ def test_driver_reads_drives_looks():
             robot.drive(-300.0 + k, 799.6)  # set-only: no reply to wait for
             robot.step()
         assert np.array_equal(robot.look(), toy.frame) and robot.look().shape == (3, 15, 3)
+        packets = mock.device.requests
         robot.close()
         robot.close()
-        assert toy.wheels == (0.0, 0.0) and mock.device.speeds == (0, 0)
+        assert mock.wait_event("disconnected", 2.0) is not None  # after every packet before it
+        assert mock.device.requests == packets + 1 and toy.history[-2:] == [(0.0, 0.0)] * 2  # close's, then the mock's
         with pytest.raises(UserError, match="after close"):
             robot.read()
         assert robot.faults == 0 and robot.reconnects == 0
@@ -209,16 +221,6 @@ def test_reconnects_to_a_robot_that_comes_back():
 
 
 # --- the mock's safety ---
-class _Recording(ToyRobot):
-    def __init__(self) -> None:
-        super().__init__()
-        self.history: list[tuple[float, float]] = []
-
-    def drive(self, left: float, right: float) -> None:
-        super().drive(left, right)
-        self.history.append((left, right))
-
-
 def test_watchdog_stops_the_motors_500_ms_after_the_last_packet():
     toy = _Recording()
     with MockWifi(toy, clock="x20") as mock:
@@ -228,7 +230,8 @@ def test_watchdog_stops_the_motors_500_ms_after_the_last_packet():
         assert event is not None and event["time_s"] >= WATCHDOG_S and toy.wheels == (0.0, 0.0)
         stopped = len(toy.history)
         robot.drive(300, 300)
-        robot.read()  # after the drive packet: the motors ran again (until the next watchdog)
+        robot.step()
+        robot.read()  # a packet after the drive packet: the motors ran again (until the next watchdog)
         assert any(left > 0 for left, _ in toy.history[stopped:])
         robot.close()
 
