@@ -107,7 +107,7 @@ class FakeCamera:
 
     def read(self):
         self.frames += 1
-        return True, camera_frame(self.robot.look(), *self.size, self.fov)[..., ::-1].copy()
+        return True, camera_frame(self.robot.look()[..., ::-1], *self.size, self.fov)  # BGR, as OpenCV gives
 
     def release(self) -> None:
         pass

@@ -159,7 +159,7 @@ class PiPuckEpuck(EpuckLink):
         for _ in range(self.retries + 1):
             ok, frame = self._camera.read()
             if ok and frame is not None:
-                return paper_view(cv2.cvtColor(frame, cv2.COLOR_BGR2RGB), self.fov)
+                return np.ascontiguousarray(paper_view(frame, self.fov)[..., ::-1])  # BGR -> RGB after the cut
             self.faults += 1
         raise LinkLost(f"pipuck camera: no frame after {self.retries + 1} tries")
 
