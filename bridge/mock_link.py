@@ -36,6 +36,7 @@ WATCHDOG_S = MOTOR_WATCHDOG_S  # of robot time
 GREETING_DELAY_S = 0.02  # a greeting follows a new connection after this, past pyserial's own input flush
 IDLE_POLL_S = 0.02  # how often a transport without a client is checked for one
 MAX_WAIT_S = 0.05  # longest single wait of the serving loop (how soon stop() is noticed)
+SEND_TIMEOUT_S = 2.0  # how long a reply may wait for a client that does not read before the client counts as gone
 MAX_TICK_LAG = 5  # periods a slow robot may fall behind the realtime clock before the clock gives up on them
 
 
@@ -315,10 +316,14 @@ class TcpLink:
 
     def send(self, data: bytes) -> bool:
         try:
+            self.client.settimeout(SEND_TIMEOUT_S)  # a 38 KB frame may wait for the client to read
             self.client.sendall(data)
             return True
         except OSError:
             return False
+        finally:
+            if self.client is not None:
+                self.client.settimeout(MAX_WAIT_S)
 
     def hang_up(self) -> None:
         if self.client is not None:
