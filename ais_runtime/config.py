@@ -2,7 +2,7 @@
 
 Where a value comes from: [C] the seed paper, [R] recalled from the Whitbrook/Farmer/Ishiguro
 literature (research/idiotypic.md; its method sections could not be re-read), [I] our choice, with
-the reason. docs/runtime.md gives the equations these constants enter.
+the reason. docs/runtime.md gives the equations these constants enter and the reasons at length.
 """
 
 from __future__ import annotations
@@ -18,44 +18,50 @@ from seeds.reinforcement import REPLACE_BELOW, STALL_S
 
 @dataclass(frozen=True, slots=True)
 class NetworkConfig:
-    # Paratope matrix P (antibody x antigen strength of match).
-    p_min: float = 0.0  # [R] P is kept in [p_min, p_max]; a failed antibody is set to p_min
+    # Paratope matrix P (40 antibodies x 8 antigens, the strength of match).
+    p_min: float = 0.0  # [R] P is kept in [p_min, p_max]; an antibody that fails on an antigen gets p_min there
     p_max: float = 1.0  # [R]
-    p_init_lo: float = 0.5  # [I] P of the group's lowest-L seed (P follows L's rank); the L -> P map was not retrieved
-    p_init_hi: float = 1.0  # [I] P of the group's highest-L seed (all L equal -> the midpoint)
+    p_init_lo: float = 0.5  # [I] P of a group's lowest-L seed for its own antigen (P follows L's rank)
+    p_init_hi: float = 1.0  # [I] P of a group's highest-L seed (all L equal -> the midpoint)
+    p_prior: float = 0.1  # [I] P of an antibody for an antigen it was not evolved for: a last resort, below every seed
+    p_kin: float = 0.4  # [I] ... for the kin antigen (near <-> collision on the same side): plausible, still below the seeds
     eta: float = 0.1  # [I] RL step: P += eta * r / MAX_SCORE, so a full Table 4 score moves P by eta
-    # Concentration dynamics (Farmer et al. 1986, one forward-Euler step per control period).
-    c0: float = 1.0  # [I] initial concentration of every antibody
-    c_min: float = 0.01  # [I] floor: Farmer's growth is multiplicative in c, so c = 0 could never recover
-    c_max: float = 10.0  # [I] carrying capacity of the logistic growth term, and a hard cap
-    rate: float = 0.2  # [I] Farmer's c: production per unit of net stimulation per step
-    k1: float = 1.0  # [I] Farmer's k1, suppression weight; 1 makes D_i the concentration-weighted P difference
-    k2: float = 0.1  # [I] Farmer's k2, death per step; k2 / rate = 0.5 is the strength below which c dies out
-    k2_absent: float = 0.0  # [I] death per step of antibodies whose antigen is absent; 0 keeps what a group learned
-    b_idio: float = 1.0  # [I] weight of the idiotypic difference D in the strength S = P + b_idio * D
+    # The idiotypic round and the concentrations (Farmer et al. 1986, one Euler step per control period).
+    b_idio: float = 0.3  # [I] weight of the idiotypic term in the strength S = P + b_idio * D
+    k1: float = 1.0  # [I] Farmer's k1: suppression of the exposed antibody against stimulation of its recognisers
+    c0: float = 1.0  # [I] initial and resting concentration of every antibody
+    c_min: float = 0.1  # [I] floor: growth is multiplicative in c, so c = 0 could never recover
+    c_max: float = 3.0  # [I] cap, so that concentration can reorder close candidates but not override the antigen match
+    rate: float = 0.05  # [I] Farmer's c: concentration change per unit of idiotypic stimulation per step
+    k2: float = 0.05  # [I] Farmer's k2 death balanced by a source at c0: relaxation to c0 per step (20 steps, ~4 s)
     # Replacement (section 4.2 rules, reused in the short-term phase).
-    replace_below: float = float(REPLACE_BELOW)  # [C for the GA phase] an antibody whose L falls below fails
+    replace_below: float = float(REPLACE_BELOW)  # [C for the GA phase] an antibody whose L on an antigen falls below fails
     stall_s: float = STALL_S  # [C for the GA phase] the acting antibody fails when the antigen is unchanged this long
     inherit_l: bool = True  # [I] the runtime L starts at the seed's L (False: at 0, like a new GA behaviour)
+    # The non-immune mimic (Whitbrook et al. 2010, "Mimicking ..."): RL only plus a random alternative when stalled.
+    mimic_p: float = 0.5  # [C abstract] probability of taking the next-ranked antibody while stalled
 
     def check(self, where: str = "config") -> NetworkConfig:
-        """self, or UserError naming the first constant that is out of range."""
+        """self, or UserError naming the first constant that is out of range or breaks a relation."""
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.type == "float" and not math.isfinite(value):
-                raise UserError(f"{where}: {f.name} = {value} is not a finite number")
+            if f.type == "float":
+                if not math.isfinite(value):
+                    raise UserError(f"{where}: {f.name} = {value} is not a finite number")
+                lo, hi = BOUNDS[f.name]
+                if not lo <= value <= hi:
+                    raise UserError(f"{where}: {f.name} = {value:g} is outside [{lo:g}, {hi:g}]")
+        span = self.c_max / self.c0
         rules = (
-            (self.p_min < self.p_max, "p_min must be below p_max"),
+            (self.p_min < self.p_max, "need p_min < p_max"),
             (self.p_min <= self.p_init_lo <= self.p_init_hi <= self.p_max,
              "need p_min <= p_init_lo <= p_init_hi <= p_max"),
-            (self.eta >= 0, "eta must be >= 0"),
+            (self.p_min <= self.p_prior <= self.p_max and self.p_min <= self.p_kin <= self.p_max,
+             "need p_prior and p_kin within [p_min, p_max]"),
             (0 < self.c_min <= self.c0 <= self.c_max, "need 0 < c_min <= c0 <= c_max"),
-            (self.rate >= 0, "rate must be >= 0"),
-            (self.k1 >= 0, "k1 must be >= 0"),
-            (0 <= self.k2 < 1, "k2 must be in [0, 1)"),
-            (0 <= self.k2_absent < 1, "k2_absent must be in [0, 1)"),
-            (self.b_idio >= 0, "b_idio must be >= 0"),
-            (self.stall_s > 0, "stall_s must be > 0"),
+            # |D| <= max(1, k1) * c_max / c0, so one step changes c by less than c itself: never negative, no blow-up
+            (self.rate * max(1.0, self.k1) * span < 1.0,
+             f"need rate * max(1, k1) * c_max / c0 < 1 for a stable update (it is {self.rate * max(1.0, self.k1) * span:g})"),
         )
         for ok, message in rules:
             if not ok:
@@ -64,6 +70,21 @@ class NetworkConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+# The range of every number: wide enough for any experiment, narrow enough that no value can overflow
+# the update (a huge finite rate or c_max turned concentrations into inf and NaN from the first step).
+BOUNDS: dict[str, tuple[float, float]] = {
+    "p_min": (0.0, 1.0), "p_max": (0.0, 1.0), "p_init_lo": (0.0, 1.0), "p_init_hi": (0.0, 1.0),
+    "p_prior": (0.0, 1.0), "p_kin": (0.0, 1.0),
+    "eta": (0.0, 10.0),  # above 1 a single full score already crosses the whole range of P
+    "b_idio": (0.0, 10.0), "k1": (0.0, 10.0),
+    "c0": (1e-6, 1e6), "c_min": (1e-6, 1e6), "c_max": (1e-6, 1e6),
+    "rate": (0.0, 1.0), "k2": (0.0, 1.0),
+    "replace_below": (-1e9, 0.0),  # L is a sum of Table 4 scores (|r| <= 20 per step)
+    "stall_s": (1e-3, 1e6),
+    "mimic_p": (0.0, 1.0),
+}
 
 
 def load_config(path: str | Path | None) -> NetworkConfig:
@@ -93,6 +114,9 @@ def config_from_dict(data: dict, where: str = "config") -> NetworkConfig:
         elif isinstance(value, bool) or not isinstance(value, int | float):
             raise UserError(f"{where}: {key} = {value!r} is not a number")
         else:
-            value = float(value)
+            try:
+                value = float(value)
+            except OverflowError:  # an integer too large for a float
+                raise UserError(f"{where}: {key} is too large (outside {BOUNDS[key]})") from None
         values[key] = value
     return replace(NetworkConfig(), **values).check(where)

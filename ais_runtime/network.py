@@ -1,25 +1,31 @@
-"""The short-term phase: an idiotypic immune network over a seed file's antibodies (docs/runtime.md).
+"""The short-term phase: an idiotypic immune network over a seed file's 40 antibodies (docs/runtime.md).
 
-Antibody (a, k) is the k-th behaviour evolved for antigen a. Arrays are (antigens x pool): P[a, k] is
-the paratope of antibody (a, k) for its own antigen a (its paratope for every other antigen is
-P_OFF, which never changes because only a candidate of the present antigen ever acts); the idiotope
-is I = 1 - P. One control step, for the present antigen a and its group G = the pool of a:
+Antibody i = a * 5 + k is the k-th behaviour evolved for antigen a (its "home"). Every antibody has a
+paratope for every antigen: P is 40 x 8, the home entry from the seed's L, every other entry from a
+prior (p_kin for the kin antigen, p_prior otherwise) that reinforcement raises or lowers whenever the
+antibody acts on that antigen. The idiotope is derived from the whole row of P: I = (p_max - P) / (p_max
+- p_min), the antibody's graded disallowance, largest on the antigens it matches worst. One control
+step, for the present antigen a:
 
-    learn    the previous winner w, used on antigen a', gets the Table 4 score r:
-             L[w] += r,  P[w] = clip(P[w] + eta * r / MAX_SCORE, p_min, p_max);
-             it fails if L[w] < replace_below, or if the antigen has not changed for stall_s
-    idiotypic, for i in G (sums over k in G, k != i):
-             D[i] = sum_k c[k] (P[i] I[k] - k1 I[i] P[k]) / sum_k c[k]
-             S[i] = P[i] + b_idio * D[i]                                       (strength)
-    Farmer   c[i] += rate * S[i] * c[i] * (1 - c[i] / c_max) - k2 * c[i]       for i in G
-             c[j] -= k2_absent * c[j]                                          for j not in G
-             (every c kept within [c_min, c_max])
-    select   w = argmax_{i in G} S[i] * c[i]   (the lowest k on ties), which acts through wheels()
+    learn     the previous winner w, used on antigen a', gets the Table 4 score r:
+              L[w, a'] += r,  P[w, a'] = clip(P[w, a'] + eta * r / MAX_SCORE, p_min, p_max);
+              it fails on a' if L[w, a'] < replace_below, or if the antigen has not changed for stall_s
+    round 1   beta = P[:, a];  the provisional winner v = argmax beta * c
+    round 2   v exposes its idiotope; each antibody k recognises it by rho[k] = P[k, :] . I[v, :] / 8:
+              D[k] = (c[v] / c0) * rho[k]                         k != v, stimulated (it covers v's weaknesses)
+              D[v] = -k1 * mean_{k != v} (c[k] / c0) * rho[k]      v, suppressed by its recognisers
+              S = beta + b_idio * D                                 (strength)
+    Farmer    c += rate * c * D + k2 * (c0 - c), within [c_min, c_max]
+    select    w = argmax S * c over all 40 (the lowest index on ties), which acts through wheels()
 
-A failed antibody gets P = p_min, c = c_min (unless frozen) and L = 0, so the others of its group
-take over. When every antibody of a group has failed since the group was last (re)started, the group
-is restored to its initial state from the seeds (P, c, L), since there is nothing better to fall
-back on; `group_resets` counts this.
+RL only (idiotypic=False, frozen=True) selects argmax P[:, a]; frozen keeps c at c0 (Whitbrook's S2).
+The mimic (mimic=True, with RL only) takes the next-ranked antibody with probability mimic_p while the
+robot is stalled: the collision or near tally of Table 4's context rows has reached its limit.
+
+A failed antibody gets P = p_min and L = 0 on that antigen only, so the others take over, the
+antibodies of other groups included. Once every antibody of a's own group has failed on a, the best
+of the others is recruited; when a recruit fails on a as well, the group's entries for a are restored
+from the seeds (`group_resets`), since the GA's behaviours are still the best knowledge there is.
 """
 
 from __future__ import annotations
@@ -30,14 +36,18 @@ from typing import Protocol
 import numpy as np
 
 from ais_runtime.config import NetworkConfig
-from seeds.antigens import N_ANTIGENS, Sensed
+from seeds.antigens import N_ANTIGENS, Antigen, Sensed
 from seeds.behaviours import Behaviour, random_behaviour, wheels
 from seeds.errors import UserError
-from seeds.reinforcement import MAX_SCORE, score
+from seeds.reinforcement import COLLISION_TALLY_LIMIT, MAX_SCORE, NEAR_TALLY_LIMIT, score
 from seeds.seedfile import ANTIBODIES_PER_ANTIGEN, Antibody
 
-P_OFF = 0.0  # [I] paratope of an antibody for the antigens it was not evolved for (never candidates)
 POOL = ANTIBODIES_PER_ANTIGEN  # sections 4.2, 5.2: the behaviours of the five fittest robots per antigen
+# [I] Table 1's kin antigens: an obstacle near and in collision on the same side need the same escape.
+KIN = {Antigen.NEAR_RIGHT: Antigen.COLLISION_RIGHT, Antigen.NEAR_REAR: Antigen.COLLISION_REAR,
+       Antigen.NEAR_LEFT: Antigen.COLLISION_LEFT}
+KIN = {**{int(a): int(b) for a, b in KIN.items()}, **{int(b): int(a) for a, b in KIN.items()}}
+TOP = 5  # candidates shown per step in the log (the best five activations)
 
 
 class AntibodyLike(Protocol):
@@ -51,8 +61,8 @@ def random_antibodies(rng: np.random.Generator, pool: int = POOL) -> list[list[A
 
 
 def initial_paratopes(L: np.ndarray, cfg: NetworkConfig) -> np.ndarray:
-    """P from the GA scores: the rank of L within each antigen's group (ties share their mean rank),
-    spread evenly over [p_init_lo, p_init_hi]; a group of equal L starts at the midpoint.
+    """Home entries of P from the GA scores (antigens x pool): the rank of L within each antigen's group
+    (ties share their mean rank), spread evenly over [p_init_lo, p_init_hi]; equal L -> the midpoint.
 
     Ranks, not L itself: L is cumulative, so its size grows with how long the GA robot met the antigen
     (seed L values span 0 to tens of thousands); only the order within a group compares like with like.
@@ -62,6 +72,23 @@ def initial_paratopes(L: np.ndarray, cfg: NetworkConfig) -> np.ndarray:
     n = L.shape[1]
     unit = (above + ties / 2) / (n - 1) if n > 1 else np.full(L.shape, 0.5)
     return cfg.p_init_lo + (cfg.p_init_hi - cfg.p_init_lo) * unit
+
+
+def paratope_matrix(L: np.ndarray, cfg: NetworkConfig) -> np.ndarray:
+    """The initial P (antibodies x antigens) for the GA scores L (antigens x pool)."""
+    groups, pool = L.shape
+    home = np.repeat(np.arange(groups), pool)
+    P = np.full((groups * pool, N_ANTIGENS), cfg.p_prior)
+    kin = np.array([KIN.get(int(h), -1) for h in home])
+    has_kin = kin >= 0
+    P[np.flatnonzero(has_kin), kin[has_kin]] = cfg.p_kin
+    P[np.arange(groups * pool), home] = initial_paratopes(L, cfg).ravel()
+    return P
+
+
+def is_stalled(sensed: Sensed) -> bool:
+    """The robot is not getting away (Table 4's context rows): collision or near tally at its limit."""
+    return sensed.collisions >= COLLISION_TALLY_LIMIT or sensed.nears >= NEAR_TALLY_LIMIT
 
 
 class Network:
@@ -75,60 +102,67 @@ class Network:
         *,
         idiotypic: bool = True,
         frozen: bool = False,
+        mimic: bool = False,
     ) -> None:
         """antibodies[a][k]: the seed file's antibodies, one group per antigen code a (Table 1).
 
-        idiotypic=False: no idiotypic term (S = P) and selection by P alone (RL only, with frozen=True).
-        frozen=True: concentrations stay at c0.
+        idiotypic=False: no idiotypic round (S = P); with frozen=True that is RL only.
+        frozen=True: concentrations stay at c0.  mimic=True: the stall alternative (RL only).
         """
         if len(antibodies) != N_ANTIGENS:
             raise UserError(f"seed file: {len(antibodies)} antigen groups, expected {N_ANTIGENS}")
         sizes = {len(g) for g in antibodies}
         if len(sizes) != 1 or 0 in sizes:
             raise UserError(f"seed file: antigen groups of sizes {sorted(sizes)}, expected one size > 0")
+        if mimic and idiotypic:
+            raise ValueError("the mimic is RL only plus the stall alternative: idiotypic=False")
         self.cfg = cfg = (config or NetworkConfig()).check()
         self.rng = rng
-        self.idiotypic, self.frozen = idiotypic, frozen
-        self.behaviours = [[ab.behaviour for ab in g] for g in antibodies]
-        self.seed_L = np.array([[ab.L for ab in g] for g in antibodies], dtype=float)
-        self.pool = sizes.pop()
-        self.P0 = initial_paratopes(self.seed_L, cfg)
+        self.idiotypic, self.frozen, self.mimic = idiotypic, frozen, mimic
+        self._coin = rng.spawn(1)[0] if mimic else None  # the wheels' draws stay those of RL only
+        self.pool = pool = sizes.pop()
+        self.n = N_ANTIGENS * pool
+        self.home = np.repeat(np.arange(N_ANTIGENS), pool)
+        self.behaviours = [ab.behaviour for g in antibodies for ab in g]
+        seed_L = np.array([[ab.L for ab in g] for g in antibodies], dtype=float)
+        self.P0 = paratope_matrix(seed_L, cfg)
+        self.L0 = np.zeros_like(self.P0)
+        if cfg.inherit_l:
+            self.L0[np.arange(self.n), self.home] = seed_L.ravel()
         self._b = cfg.b_idio if idiotypic else 0.0
-        self._grow_c = not frozen
+        self._grow_c = idiotypic and not frozen
+        self._span = cfg.p_max - cfg.p_min
         self.reset()
 
     def reset(self) -> None:
         """Back to the seeded state (P, c, L), as at the start of a run."""
-        cfg = self.cfg
         self.P = self.P0.copy()
-        self.c = np.full_like(self.P, cfg.c0)
-        self.L = self.seed_L.copy() if cfg.inherit_l else np.zeros_like(self.P)
+        self.L = self.L0.copy()
+        self.c = np.full(self.n, self.cfg.c0)
         self.failed = np.zeros(self.P.shape, dtype=bool)
-        self.group_resets = 0
-        self.failures = 0
-        self.switches = 0
-        self.steps = 0
+        self.group_resets = self.failures = self.switches = self.recruitments = 0
+        self.foreign_steps = self.stall_picks = self.steps = 0
+        self.digest = 0  # a hash of the sequence of choices: two runs with equal digests chose alike
         self._last_pick = np.full(N_ANTIGENS, -1)
-        self._winner: tuple[int, int] | None = None
+        self._winner: int | None = None
+        self._winner_antigen = 0
         self._prev: Sensed | None = None
         self._last_change_t = 0.0
-        self.S = np.zeros(self.pool)
-        self.activation = np.zeros(self.pool)
+        self.S = np.zeros(self.n)
+        self.activation = np.zeros(self.n)
+        self.provisional: int | None = None
         self.reward: int | None = None
         self.event: str | None = None
 
     @property
     def paratope(self) -> np.ndarray:
-        """P as the full (antibody x antigen) matrix, antibody index a * pool + k."""
-        full = np.full((N_ANTIGENS * self.pool, N_ANTIGENS), P_OFF)
-        rows = np.arange(N_ANTIGENS * self.pool)
-        full[rows, rows // self.pool] = self.P.ravel()
-        return full
+        """P, antibodies x antigens (antibody index a * pool + k)."""
+        return self.P.copy()
 
     @property
     def idiotope(self) -> np.ndarray:
-        """The idiotope matrix derived from P: I = 1 - P (graded disallowance)."""
-        return 1.0 - self.paratope
+        """The idiotope derived from P: graded disallowance, 1 where an antibody matches not at all."""
+        return (self.cfg.p_max - self.P) / self._span
 
     # -- one step -----------------------------------------------------------------------------
 
@@ -139,99 +173,108 @@ class Network:
         if self._winner is None:
             return
         cfg = self.cfg
-        g, k = w = self._winner
-        self.L[w] += reward
-        self.P[w] = min(cfg.p_max, max(cfg.p_min, self.P[w] + cfg.eta * reward / MAX_SCORE))
+        w, g = self._winner, self._winner_antigen
+        self.L[w, g] += reward
+        self.P[w, g] = min(cfg.p_max, max(cfg.p_min, self.P[w, g] + cfg.eta * reward / MAX_SCORE))
         if antigen != g:
             self._last_change_t = t
-        if self.L[w] < cfg.replace_below:
-            self._fail(g, k, "score")
+        if self.L[w, g] < cfg.replace_below:
+            self._fail(w, g, "score")
         elif t - self._last_change_t >= cfg.stall_s:
-            self._fail(g, k, "stall")
+            self._fail(w, g, "stall")
             self._last_change_t = t  # the next antibody gets its own stall_s
 
-    def _fail(self, g: int, k: int, why: str) -> None:
+    def _fail(self, i: int, a: int, why: str) -> None:
         cfg = self.cfg
         self.failures += 1
-        self.failed[g, k] = True
-        self.P[g, k], self.L[g, k] = cfg.p_min, 0.0
-        if self._grow_c:
-            self.c[g, k] = cfg.c_min
+        self.failed[i, a] = True
+        self.P[i, a], self.L[i, a] = cfg.p_min, 0.0
         self.event = f"failed:{why}"
-        if self.failed[g].all():
-            self.P[g] = self.P0[g]
-            self.c[g] = cfg.c0
-            self.L[g] = self.seed_L[g] if cfg.inherit_l else 0.0
-            self.failed[g] = False
+        group = slice(a * self.pool, (a + 1) * self.pool)
+        if self.home[i] != a and self.failed[group, a].all():  # the recruit failed as well: back to the seeds
+            self.P[group, a] = self.P0[group, a]
+            self.L[group, a] = self.L0[group, a]
+            self.failed[group, a] = False
             self.group_resets += 1
             self.event = f"failed:{why};group_reset"
 
-    def decide(self, antigen: int) -> int:
-        """Step the concentrations for the present antigen and return the winner's index k in its group."""
+    def decide(self, antigen: int, stalled: bool = False) -> int:
+        """Run both rounds (and the concentrations) for the present antigen; the winner's index."""
         cfg = self.cfg
         a = int(antigen)
-        p = self.P[a]
+        beta = self.P[:, a]
         c = self.c
-        ca = c[a]
         if self._b:
-            i = 1.0 - p
-            cp, ci = ca * p, ca * i
-            others = ca.sum() - ca
-            stim = p * (ci.sum() - ci)  # i's paratope recognising the others' idiotopes
-            supp = i * (cp.sum() - cp)  # i's idiotope recognised by the others' paratopes
-            s = p + self._b * (stim - cfg.k1 * supp) / np.maximum(others, cfg.c_min)
+            v = int((beta * c).argmax())
+            rho = self.P @ ((cfg.p_max - self.P[v]) / self._span) / N_ANTIGENS  # recognition of v's idiotope
+            rho[v] = 0.0
+            rel = c / cfg.c0
+            d = rel[v] * rho
+            d[v] = -cfg.k1 * float(rel @ rho) / (self.n - 1)
+            s = beta + self._b * d
+            if self._grow_c:
+                np.clip(c + cfg.rate * c * d + cfg.k2 * (cfg.c0 - c), cfg.c_min, cfg.c_max, out=c)
+            self.provisional = v
         else:
-            s = p.copy()
-        if self._grow_c:
-            grown = ca + cfg.rate * s * ca * (1.0 - ca / cfg.c_max) - cfg.k2 * ca
-            if cfg.k2_absent:
-                np.maximum(c * (1.0 - cfg.k2_absent), cfg.c_min, out=c)
-            np.clip(grown, cfg.c_min, cfg.c_max, out=ca)
-        act = s * c[a]
-        k = int(act.argmax())
+            s = beta.copy()
+        act = s * c
+        if not np.isfinite(act).all():
+            raise FloatingPointError(f"network state is not finite at step {self.steps} (config {cfg})")
+        if self.mimic and stalled and self._coin.random() < cfg.mimic_p:
+            w = int(np.argsort(-act, kind="stable")[1])  # the next-ranked antibody
+            self.stall_picks += 1
+        else:
+            w = int(act.argmax())
         self.S, self.activation = s, act
-        if self._last_pick[a] not in (-1, k):
+        last = self._last_pick[a]
+        if last != -1 and last != w:
             self.switches += 1
-        self._last_pick[a] = k
-        self._winner = (a, k)
+        if self.home[w] != a:
+            self.foreign_steps += 1
+            if last != w:
+                self.recruitments += 1
+        self._last_pick[a] = w
+        self._winner, self._winner_antigen = w, a
+        self.digest = (self.digest * 1_000_003 + w + 1) % (1 << 61)
         self.steps += 1
-        return k
+        return w
 
-    def step(self, antigen: int, t: float, reward: int | None) -> int:
-        """learn (when there is a previous action) then decide; the winner's index in its group."""
+    def step(self, antigen: int, t: float, reward: int | None, stalled: bool = False) -> int:
+        """learn (when there is a previous action) then decide; the winner's index."""
         if reward is not None:
             self.learn(reward, antigen, t)
         else:
             self.reward = self.event = None
-        return self.decide(antigen)
+        return self.decide(antigen, stalled)
 
     def act(self, sensed: Sensed, t: float) -> tuple[float, float]:
         """seeds.loop.Controller: score the last action, pick an antibody, return its wheel speeds."""
         reward = None if self._prev is None else score(self._prev, sensed)
         if self._prev is None:
             self._last_change_t = t
-        a = int(sensed.antigen)
-        k = self.step(a, t, reward)
+        w = self.step(int(sensed.antigen), t, reward, self.mimic and is_stalled(sensed))
         self._prev = sensed
         marker = sensed.marker
-        return wheels(self.behaviours[a][k], None if marker is None else marker.x, self.rng)
+        return wheels(self.behaviours[w], None if marker is None else marker.x, self.rng)
 
     # -- introspection --------------------------------------------------------------------------
 
     @property
     def chosen(self) -> tuple[int, int] | None:
-        """(antigen, k) of the antibody acting now."""
-        return self._winner
+        """(home antigen, k) of the antibody acting now."""
+        return None if self._winner is None else divmod(self._winner, self.pool)
 
     def introspect(self) -> dict:
-        """The last step for the log: chosen antibody, the candidates' activations and concentrations."""
-        a, k = self._winner
+        """The last step for the log: the chosen antibody and the best candidates' state."""
+        w, a = self._winner, self._winner_antigen
+        top = np.argsort(-self.activation, kind="stable")[:TOP]
         out = {
-            "chosen": [a, k],
-            "behaviour": str(self.behaviours[a][k]),
-            "activation": [round(float(x), 6) for x in self.activation],
-            "concentration": [round(float(x), 6) for x in self.c[a]],
-            "paratope": [round(float(x), 6) for x in self.P[a]],
+            "chosen": list(divmod(w, self.pool)),
+            "behaviour": str(self.behaviours[w]),
+            "candidates": [int(i) for i in top],
+            "activation": [round(float(x), 6) for x in self.activation[top]],
+            "concentration": [round(float(x), 6) for x in self.c[top]],
+            "paratope": [round(float(x), 6) for x in self.P[top, a]],
             "reward": self.reward,
         }
         if self.event:

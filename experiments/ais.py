@@ -13,14 +13,14 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from experiments.episodes import AIS, HAND, episode_spec
+from ais_runtime.controllers import AIS, HAND, reference_seeds
+from experiments.episodes import episode_spec
 from experiments.paper import SIGNIFICANCE as SIG
 from experiments.report import level, markdown_table, write_csv
 from experiments.runner import Unit, derived_seed
 from experiments.stats import confidence, mean, proportion_confidence
 from seeds.files import write_atomic
 from seeds.metrics import quality
-from seedtool.run import REFERENCE_SCHEME  # the shipped reference seeds: seeds/reference/<world>-5x5.seed.json
 
 WORLDS = ("world1", "world2", "world3")  # world3: sim/worlds/world3.toml, held out from every GA run
 SEED_WORLDS = ("world1", "world2")  # where reference seeds were evolved (seeds/reference/)
@@ -44,7 +44,7 @@ def seed_sources(given: list[str] | None = None) -> tuple[dict[str, Path], list[
     if sources:
         return sources, notes
     for w in SEED_WORLDS:
-        path = EXAMPLE.parent / "reference" / f"{w}-{REFERENCE_SCHEME}.seed.json"
+        path = reference_seeds(w)
         if path.is_file():
             sources[w] = path
         else:

@@ -12,18 +12,19 @@ from dataclasses import astuple, fields
 
 import numpy as np
 
+from ais_runtime.controllers import AIS, HAND  # the controller names of an episode spec
 from seeds.metrics import quality
 
-HAND = "hand"  # the controller names of an episode spec
-AIS = "ais"
 _ROBOTS: dict = {}  # per process: one simulator per (world, perturbation), reset for each episode
 
 
 def episode_spec(world: str, controller: str, seed: int, *, ablation: str = "none", seeds: str | None = None,
-                 perturbation: dict | None = None) -> dict:
-    """A unit spec; `seeds` is a seed file's JSON text (so a remote worker needs no shared files)."""
-    return {"kind": "episode", "world": world, "controller": controller, "ablation": ablation,
+                 perturbation: dict | None = None, config: dict | None = None) -> dict:
+    """A unit spec; `seeds` is a seed file's JSON text (so a remote worker needs no shared files);
+    `config`: network constants that differ from the defaults (ais_runtime/config.py), if any."""
+    spec = {"kind": "episode", "world": world, "controller": controller, "ablation": ablation,
             "seeds": seeds, "seed": int(seed), "perturbation": perturbation}
+    return spec | {"config": config} if config else spec
 
 
 def perturbation_of(plain: dict | None):
@@ -52,24 +53,18 @@ def _robot(world: str, perturbation: dict | None):
 
 
 def controller_of(spec: dict, rng: np.random.Generator):
-    if spec["controller"] == HAND:
-        from ais_runtime.hand import HandController
-
-        return HandController(rng)
-    from ais_runtime.network import Network, random_antibodies
+    from ais_runtime.config import config_from_dict
+    from ais_runtime.controllers import VARIANTS, make_controller
     from seeds import seedfile
-    from seedtool.run import SWITCHES, Ablation
 
-    ablation = Ablation(spec["ablation"])
-    idiotypic, frozen = SWITCHES[ablation]
-    if ablation is Ablation.unseeded:
-        antibodies = random_antibodies(rng)
-    else:
-        antibodies = seedfile.loads(spec["seeds"].encode(), "json").antibodies
-    return Network(antibodies, rng, idiotypic=idiotypic, frozen=frozen)
+    seeded = spec["controller"] != HAND and VARIANTS[spec["ablation"]].seeded
+    antibodies = seedfile.loads(spec["seeds"].encode(), "json").antibodies if seeded else None
+    config = config_from_dict(spec["config"], "episode config") if spec.get("config") else None
+    return make_controller(spec["controller"], spec["ablation"], antibodies, rng, config)
 
 
-def run_unit(spec: dict) -> dict:
+def run_episode(spec: dict, observe=None):
+    """(final Status, controller, robot) of the episode; observe(controller, t, sensed, speeds) after each step."""
     from seeds.loop import run
 
     seed = spec["seed"]
@@ -77,10 +72,18 @@ def run_unit(spec: dict) -> dict:
     rng = np.random.default_rng(seed)
     controller = controller_of(spec, rng)
     robot.reset(seed)
-    status = run(robot, controller)
+    on_step = None if observe is None else (lambda t, sensed, speeds: observe(controller, t, sensed, speeds))
+    return run(robot, controller, on_step=on_step), controller, robot
+
+
+def run_unit(spec: dict) -> dict:
+    status, controller, robot = run_episode(spec)
     completed = bool(status.completed)
     return {"completed": completed, "time_s": round(float(status.time_s), 3), "collisions": int(status.collisions),
             "doors": int(status.doors), "t_i": float(status.t_i),
             "q": quality(status.time_s, status.collisions) if completed else None,
-            "switches": getattr(controller, "switches", None), "failures": getattr(controller, "failures", None),
-            "group_resets": getattr(controller, "group_resets", None)}
+            "stalls": int(status.stalls), "stall_durations": [round(d, 3) for d in robot.supervisor.stall_durations()],
+            **{k: getattr(controller, k, None) for k in NETWORK_COUNTS}}
+
+
+NETWORK_COUNTS = ("switches", "recruitments", "foreign_steps", "stall_picks", "failures", "group_resets", "digest")

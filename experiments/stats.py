@@ -49,3 +49,31 @@ def proportion_confidence(k1: int, n1: int, k2: int, n2: int) -> float | None:
         return None
     p = stats.fisher_exact([[k1, n1 - k1], [k2, n2 - k2]]).pvalue
     return 100.0 * (1.0 - float(p))
+
+
+def welch_confidence(a: Sequence[float], b: Sequence[float]) -> float | None:
+    """100 * (1 - p) of Welch's two-tailed t-test (unequal variances); the constant cases as `confidence`."""
+    x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if x.size < 2 or y.size < 2:
+        return None
+    if np.ptp(x) == 0 and np.ptp(y) == 0:
+        return 0.0 if x[0] == y[0] else 100.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        p = stats.ttest_ind(x, y, equal_var=False).pvalue
+    return 100.0 * (1.0 - float(p))
+
+
+def mann_whitney_confidence(a: Sequence[float], b: Sequence[float]) -> float | None:
+    """100 * (1 - p) of the two-sided Mann-Whitney U test; 0 for two identical constant samples."""
+    x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if x.size < 1 or y.size < 1:
+        return None
+    if np.ptp(np.concatenate([x, y])) == 0:
+        return 0.0
+    p = stats.mannwhitneyu(x, y, alternative="two-sided").pvalue
+    return 100.0 * (1.0 - float(p))
+
+
+def median(values: Sequence[float]) -> float | None:
+    return float(np.median(values)) if len(values) else None

@@ -32,6 +32,8 @@ class Status:
     completed: bool  # crossed the finish line
     done: bool  # completed, or the time limit was reached
     t_i: float  # time for fitness: time_s if completed, else limit + penalty for the doors passed
+    stalls: int = 0  # stalls so far: periods without progress (sim/supervisor.py defines one)
+    stalled_s: float = 0.0  # seconds spent stalled after detection, a stall still going included
 
 
 @runtime_checkable

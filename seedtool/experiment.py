@@ -174,3 +174,56 @@ def gap(
     run_units(units, store, backend=backend, workers=n, scheduler=scheduler, progress=_progress(quiet, _episode_line))
     path = exp.write_report(store.out, store.scan("gap"), _header("gap", store, n, backend, seed), notes)
     typer.echo(f"report: {path}")
+
+
+@app.command("adapt")
+def adapt(
+    repeats: int = typer.Option(None, "--repeats", min=1, help="Episodes per situation and controller (default: 20)."),
+    situations: str = typer.Option(None, "--situations", help="Comma-separated situations (default: all; see "
+                                   "docs/runtime.md)."),
+    seeds: list[str] = typer.Option(None, "--seeds", help="NAME=FILE: the seed file for source NAME, world1 or "
+                                    "world2 (default: seeds/reference/<NAME>-5x5.seed.json)."),
+    picture: str = typer.Option("trap-world2-seeds", "--picture", help="Situation of the one-run picture "
+                                "(full network, episode 0); 'none' for no picture."),
+    out: Path = typer.Option(None, "--out", help=_OUT),
+    workers: int = typer.Option(None, "--workers", min=1, help=_WORKERS),
+    seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, help="Seed every episode's seed is derived from."),
+    backend: str = typer.Option("local", "--backend", help=_BACKEND),
+    scheduler: str = typer.Option(None, "--scheduler", help=_SCHEDULER),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No line per finished episode."),
+) -> None:
+    """Where adaptation matters: seeds in other worlds, under the reality gap, sabotaged, and in a trap
+    world; the full network against RL only, frozen concentrations, the stall mimic, unseeded and hand."""
+    from experiments import adapt as exp
+    from experiments.ais import seed_sources, warn
+    from experiments.runner import run_units
+
+    names = _split(situations, [s.name for s in exp.SITUATIONS], "--situations")
+    unknown = [n for n in names if n not in exp.BY_NAME]
+    if unknown:
+        raise UserError(f"--situations: unknown situation {unknown[0]!r}; known: {', '.join(exp.BY_NAME)}")
+    if picture != "none" and picture not in exp.BY_NAME:
+        raise UserError(f"--picture {picture!r}: not a situation; known: none, {', '.join(exp.BY_NAME)}")
+    sources, notes = seed_sources(seeds)
+    chosen = [exp.BY_NAME[n] for n in names]
+    for sit in [s for s in chosen if s.source not in sources]:
+        notes.append(f"{sit.name}: no seeds for {sit.source}; not run")
+    chosen = [s for s in chosen if s.source in sources]
+    warn(notes)
+    store, n, backend = _common(out, "adapt", workers, backend, scheduler)
+    units = exp.units(chosen, sources, repeats or exp.REPEATS, seed)
+    began = time.perf_counter()
+    run_units(units, store, backend=backend, workers=n, scheduler=scheduler, progress=_progress(quiet, _episode_line))
+    wall = time.perf_counter() - began
+    results = store.scan(exp.TRIAL)
+    sim_s = sum(results[u.key]["time_s"] for u in units if u.key in results)
+    extra = (f"This invocation: {len(units)} episodes ({sim_s:.0f} simulated s) in {wall:.0f} s wall, "
+             f"{sim_s / max(wall, 1e-9):.0f}x real time on {n} workers (finished episodes of an earlier "
+             f"invocation are not re-run and cost nothing here).")
+    path = exp.write_report(store.out, results, chosen, _header("adapt", store, n, backend, seed, extra), notes)
+    typer.echo(f"report: {path}")
+    sit = exp.BY_NAME.get(picture)
+    if sit in chosen:
+        unit = next(u for u in units if u.key == f"{exp.TRIAL}/{sit.name}/none/e000")
+        exp.draw_run(store.out / exp.PICTURE, unit.spec, f"{sit.name}, full network, episode 0")
+        typer.echo(f"picture: {store.out / exp.PICTURE}")

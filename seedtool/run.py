@@ -11,34 +11,20 @@ from pathlib import Path
 import numpy as np
 import typer
 
+from ais_runtime.controllers import AIS, HAND, VARIANTS, reference_seeds
 from seeds import __version__
 from seeds.errors import UserError
 from seeds.files import write_atomic
 from seeds.metrics import quality
 from seedtool.robots import ROBOT_HELP
 
-REFERENCE_SCHEME = "5x5"  # the shipped reference seeds: five populations of five (section 5.2, Table 6)
-
 
 class ControllerKind(str, Enum):
-    ais = "ais"
-    hand = "hand"
+    ais = AIS
+    hand = HAND
 
 
-class Ablation(str, Enum):
-    none = "none"
-    idiotypic_off = "idiotypic-off"
-    frozen = "frozen"
-    unseeded = "unseeded"
-
-
-# ablation -> Network switches (idiotypic, frozen); "unseeded" also swaps the seed file for random antibodies
-SWITCHES = {
-    Ablation.none: (True, False),
-    Ablation.idiotypic_off: (False, True),
-    Ablation.frozen: (True, True),
-    Ablation.unseeded: (True, False),
-}
+Ablation = Enum("Ablation", {name.replace("-", "_"): name for name in VARIANTS}, type=str)  # ais_runtime.controllers
 
 
 def _world_of(spec: str) -> str:
@@ -55,7 +41,7 @@ def default_seeds(world: str) -> Path:
     """The shipped reference seed file for the world, else the example file (with a note on stderr)."""
     from seeds.seedfile import EXAMPLE
 
-    reference = EXAMPLE.parent / "reference" / f"{world}-{REFERENCE_SCHEME}.seed.json"
+    reference = reference_seeds(world)
     if reference.is_file():
         return reference
     print(f"seedtool run: no reference seeds for {world} ({reference.name}); using the random example "
@@ -65,19 +51,14 @@ def default_seeds(world: str) -> Path:
 
 def make_controller(kind: ControllerKind, ablation: Ablation, seeds: Path | None, config, rng, world: str):
     """(controller, seed file path or None)."""
-    if kind is ControllerKind.hand:
-        from ais_runtime.hand import HandController
+    from ais_runtime.controllers import make_controller as make
 
-        return HandController(rng), None
-    from ais_runtime.network import Network, random_antibodies
-
-    idiotypic, frozen = SWITCHES[ablation]
-    if ablation is Ablation.unseeded:
-        return Network(random_antibodies(rng), rng, config, idiotypic=idiotypic, frozen=frozen), None
+    if kind is ControllerKind.hand or not VARIANTS[ablation.value].seeded:
+        return make(kind.value, ablation.value, None, rng, config), None
     from seeds.seedfile import load
 
     path = seeds if seeds is not None else default_seeds(world)
-    return Network(load(path).antibodies, rng, config, idiotypic=idiotypic, frozen=frozen), path
+    return make(kind.value, ablation.value, load(path).antibodies, rng, config), path
 
 
 def _plot(robot, path: Path, trajectory: list[tuple[float, float]]) -> bool:
@@ -98,8 +79,9 @@ def run(
     robot: str = typer.Option("sim:world1", "--robot", help=ROBOT_HELP),
     controller: ControllerKind = typer.Option(ControllerKind.ais, "--controller", help="ais: the idiotypic network; "
                                               "hand: the hand-designed baseline."),
-    ablation: Ablation = typer.Option(Ablation.none, "--ablation", help="idiotypic-off: RL only (select by P); "
-                                      "frozen: concentrations fixed; unseeded: random antibodies."),
+    ablation: Ablation = typer.Option(Ablation.none, "--ablation", help="none: the full network; idiotypic-off: RL only "
+                                      "(select by P); frozen: concentrations fixed; mimic: RL only + the next-ranked "
+                                      "antibody half the time while stalled; unseeded: random antibodies."),
     config: Path = typer.Option(None, "--config", help="TOML file overriding the network constants (docs/runtime.md)."),
     seed: int = typer.Option(0, "--seed", help="Seed of every random draw (sim noise, wander turns, unseeded antibodies)."),
     gui: bool = typer.Option(False, "--gui", help="Show the simulation."),
@@ -118,10 +100,10 @@ def run(
         raise UserError(f"--seed {seed}: must be >= 0")
     if max_time is not None and not max_time > 0:
         raise UserError(f"--max-time {max_time}: must be > 0")
-    if controller is ControllerKind.hand and (ablation is not Ablation.none or seeds or config):
+    if controller is ControllerKind.hand and (ablation.value != "none" or seeds or config):
         raise UserError("--controller hand takes no --seeds, --ablation or --config")
-    if ablation is Ablation.unseeded and seeds is not None:
-        raise UserError("--ablation unseeded draws random antibodies; it takes no --seeds")
+    if not VARIANTS[ablation.value].seeded and seeds is not None:
+        raise UserError(f"--ablation {ablation.value} draws random antibodies; it takes no --seeds")
     cfg = load_config(config)
     rng = np.random.default_rng(seed)
     ctl, seed_path = make_controller(controller, ablation, seeds, cfg, rng, _world_of(robot))
@@ -173,7 +155,10 @@ def run(
         "collisions": collisions,
         "doors": status.doors if status else None,
         "q": quality(time_s, collisions) if completed else None,
+        "stalls": status.stalls if status else None,
+        "stalled_s": round(float(status.stalled_s), 3) if status else None,
         "switches": getattr(ctl, "switches", None),
+        "recruitments": getattr(ctl, "recruitments", None),
         "failures": getattr(ctl, "failures", None),
         "group_resets": getattr(ctl, "group_resets", None),
         "steps": len(lines),
@@ -196,8 +181,9 @@ def run(
         typer.echo("  no supervisor: collisions, doors and q are unknown")
     else:
         q = "-" if result["q"] is None else f"{result['q']:.1f}"
-        typer.echo(f"  collisions {collisions}, doors {result['doors']}, q {q}")
+        typer.echo(f"  collisions {collisions}, doors {result['doors']}, q {q}, stalls {result['stalls']} "
+                   f"({result['stalled_s']:.1f} s)")
     if result["switches"] is not None:
-        typer.echo(f"  antibody switches {result['switches']}, failures {result['failures']}, "
-                   f"group resets {result['group_resets']}")
+        typer.echo(f"  antibody switches {result['switches']}, recruitments from other groups "
+                   f"{result['recruitments']}, failures {result['failures']}, group resets {result['group_resets']}")
     typer.echo(f"  log {log_path}" + (f", plot {plot_path}" if plotted else ""))

@@ -6,16 +6,28 @@ control step whose reading has V_max >= 2400 after one with V_max < 2400. The pa
 code also records the number of collisions" (section 4.2), i.e. from the sensors, and counting from
 the readings means a real e-puck's runs are scored exactly like simulated ones. Pressing against a
 wall is one collision; backing off and bumping into it again is another.
+
+A stall is a period without progress: every position of the mission robot over the last
+STALL_WINDOW_S lies within STALL_RADIUS_M of their mean (checked every STALL_CHECK_STEPS control
+periods). It is stuck, turning on the spot, or cycling in a small area. The stall ends (the robot has
+escaped) once the robot is farther than STALL_ESCAPE_M from that mean, the centre of the area it was
+confined to. The constants are our choice (docs/sim.md).
 """
 
 from __future__ import annotations
 
+import numpy as np
+
 from seeds.antigens import COLLISION_THRESHOLD
-from seeds.robot import Status
+from seeds.robot import IR_PERIOD_S, Status
 from sim.world import Segment, World
 
 TIME_LIMIT_S = 1250.0  # section 4.2: "Each robot is given 1250 seconds to reach the end-point"
 PENALTY_BY_DOORS_S = (1000.0, 750.0, 500.0)  # section 4.2: penalties for 0, 1 and 2 doors passed
+STALL_WINDOW_S = 20.0  # our choice: 20 s at a modest 400 speed units (0.056 m/s) is 1.1 m of travel
+STALL_RADIUS_M = 0.35  # our choice: a 70 cm disc holds a robot pinned, spinning or looping in a dead end
+STALL_CHECK_STEPS = 5  # our choice: test the window about once a second (0.96 s)
+STALL_ESCAPE_M = 0.5  # our choice: out of the confining disc by more than a robot length, so no flicker
 
 
 def penalty(doors: int) -> float:
@@ -49,6 +61,11 @@ class Supervisor:
         self.pending_door: int | None = None  # passed, but the robot is still in the doorway
         self._colliding = False
         self._counted_step = -1
+        self.stalls = 0
+        self.stall_intervals: list[tuple[float, float]] = []  # (detected, escaped) times of finished stalls
+        self._path = np.zeros((round(STALL_WINDOW_S / IR_PERIOD_S), 2))  # the last window's positions, a ring
+        self._stalled_since: float | None = None
+        self._stall_centre = (0.0, 0.0)
 
     def reading(self, v_max: int) -> None:
         """Count a collision at the onset of V_max >= 2400; one reading per control step counts."""
@@ -62,6 +79,7 @@ class Supervisor:
 
     def moved(self, before: tuple[float, float], after: tuple[float, float]) -> bool:
         """Update for the mission robot's move; True if it has just changed room."""
+        self._track(after)
         if not self.completed and crosses(before, after, self.world.finish):
             self.completed = True
         room = self.world.room_of(*after)
@@ -71,6 +89,26 @@ class Supervisor:
             self.pending_door = room - 1
             return True
         return False
+
+    def _track(self, pos: tuple[float, float]) -> None:
+        """Stall detection over the ring of the last STALL_WINDOW_S of positions (one per control step)."""
+        path, n = self._path, self.steps
+        path[n % len(path)] = pos
+        if self._stalled_since is not None:
+            cx, cy = self._stall_centre
+            if (pos[0] - cx) ** 2 + (pos[1] - cy) ** 2 > STALL_ESCAPE_M ** 2:
+                self.stall_intervals.append((self._stalled_since, self.time_s))
+                self._stalled_since = None
+        elif n >= len(path) and n % STALL_CHECK_STEPS == 0:
+            centre = path.mean(axis=0)
+            if float(np.square(path - centre).sum(axis=1).max()) <= STALL_RADIUS_M ** 2:
+                self._stalled_since, self._stall_centre = self.time_s, (float(centre[0]), float(centre[1]))
+                self.stalls += 1
+
+    def stall_durations(self) -> list[float]:
+        """Seconds from detection to escape of every stall so far; one still going counts until now."""
+        open_ = [] if self._stalled_since is None else [self.time_s - self._stalled_since]
+        return [b - a for a, b in self.stall_intervals] + open_
 
     def tick(self, dt: float) -> None:
         self.steps += 1
@@ -82,4 +120,5 @@ class Supervisor:
 
     def status(self) -> Status:
         t_i = self.time_s if self.completed else TIME_LIMIT_S + penalty(self.doors)
-        return Status(self.time_s, self.doors, self.collisions, self.completed, self.done, t_i)
+        return Status(self.time_s, self.doors, self.collisions, self.completed, self.done, t_i,
+                      stalls=self.stalls, stalled_s=sum(self.stall_durations()))

@@ -1,5 +1,6 @@
-"""The idiotypic network (ais_runtime/network.py): bounds, the RL-only limit, replacement and its
-hysteresis, group resets, determinism, and the config loader."""
+"""The idiotypic network (ais_runtime/network.py): where it chooses otherwise than RL only and why,
+bounds and finiteness, replacement and cross-group recruitment, the mimic, determinism, and the
+config's value checks."""
 
 from __future__ import annotations
 
@@ -8,9 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from ais_runtime.config import NetworkConfig, config_from_dict, load_config
-from ais_runtime.network import P_OFF, POOL, Network, initial_paratopes, random_antibodies
-from seeds.antigens import N_ANTIGENS, Perception
+from ais_runtime.config import BOUNDS, NetworkConfig, config_from_dict, load_config
+from ais_runtime.controllers import VARIANTS, make_network
+from ais_runtime.network import KIN, POOL, Network, initial_paratopes, random_antibodies
+from seeds.antigens import N_ANTIGENS, Antigen, Perception
 from seeds.errors import UserError
 from seeds.reinforcement import MAX_SCORE, STEP
 from seeds.robot import IR_PERIOD_S
@@ -18,11 +20,20 @@ from seeds.seedfile import Antibody
 from seeds.vision import Blob
 
 SCORES = (-MAX_SCORE, -STEP, 0, STEP, MAX_SCORE)  # the values Table 4 gives
+LS = (100, 80, 60, 40, 20)  # GA scores per group: P = 1.0, 0.875, 0.75, 0.625, 0.5
 
 
-def seeded(rng: np.random.Generator, Ls=(100, 80, 60, 40, 20)) -> list[list[Antibody]]:
+def seeded(rng: np.random.Generator, Ls=LS) -> list[list[Antibody]]:
     """A SeedFile-like set: random behaviours with the given L in every group."""
     return [[Antibody(ab.behaviour, L, None) for ab, L in zip(group, Ls)] for group in random_antibodies(rng)]
+
+
+def net_of(**kw) -> Network:
+    return Network(seeded(np.random.default_rng(6)), np.random.default_rng(7), **kw)
+
+
+def rl_only() -> Network:
+    return net_of(idiotypic=False, frozen=True)
 
 
 def random_prox(rng: np.random.Generator) -> tuple[int, ...]:
@@ -44,115 +55,123 @@ def random_run(net: Network, rng: np.random.Generator, n: int):
     """Drive net with n random antigens and Table 4 scores; yield after each step."""
     for i in range(n):
         antigen = int(rng.integers(N_ANTIGENS)) if rng.random() < 0.3 else 0
-        k = net.step(antigen, i * IR_PERIOD_S, None if i == 0 else int(rng.choice(SCORES)))
-        yield antigen, k
+        w = net.step(antigen, i * IR_PERIOD_S, None if i == 0 else int(rng.choice(SCORES)))
+        yield antigen, w
 
 
-@pytest.mark.parametrize("overrides", [
-    {},
-    {"rate": 5.0, "b_idio": 4.0, "k2": 0.0},  # violent growth: only the cap holds c
-    {"k2": 0.9, "k2_absent": 0.9, "c0": 0.01},  # violent death: only the floor holds c
-    {"eta": 3.0, "k1": 3.0, "inherit_l": False},
-])
-def test_concentrations_and_paratopes_stay_within_bounds(overrides):
-    cfg = config_from_dict(overrides)
-    rng = np.random.default_rng(1)
-    net = Network(seeded(rng), rng, cfg)
-    for _ in random_run(net, rng, 4000):
-        assert np.all(net.c >= cfg.c_min) and np.all(net.c <= cfg.c_max)
-        assert np.all(net.P >= cfg.p_min) and np.all(net.P <= cfg.p_max)
-        assert np.all(np.isfinite(net.activation))
-    # the real act() path, with Table 4 scores from sensed antigens
-    for t, sensed in enumerate(random_sensed(rng, 2000)):
-        left, right = net.act(sensed, t * IR_PERIOD_S)
-        assert math.isfinite(left) and math.isfinite(right)
-        assert np.all(net.c >= cfg.c_min) and np.all(net.c <= cfg.c_max)
+def first_switch(net: Network, antigen: int, reward: int, limit: int = 200) -> int | None:
+    """Steps on `antigen` with `reward` after every action until another antibody acts (None: never)."""
+    first = net.step(antigen, 0.0, None)
+    for n in range(1, limit):
+        if net.step(antigen, n * IR_PERIOD_S, reward) != first:
+            return n
+    return None
 
 
-def test_rl_only_selects_argmax_p():
+# -- where the network chooses otherwise than RL only --------------------------------------------
+
+
+def test_with_equal_concentrations_the_idiotypic_round_chooses_otherwise_than_rl_only():
+    """A close runner-up that covers the provisional winner's weaknesses (it has proved itself on an
+    antigen where the winner is at its prior) is stimulated past it; RL only keeps the winner."""
+    a = int(Antigen.NEAR_RIGHT)
+    v, r1, r2 = a * POOL, a * POOL + 1, a * POOL + 2
+    picks = {}
+    for name, kw in {"rl": {"idiotypic": False, "frozen": True}, "frozen": {"frozen": True}}.items():
+        for profile in (False, True):
+            net = net_of(**kw)
+            net.P[[v, r1, r2], a] = 0.9, 0.85, 0.85
+            if profile:
+                net.P[r2, int(Antigen.MARKER_UNSEEN)] = 0.9  # r2 is good where v is weak
+            picks[name, profile] = net.decide(a)
+            assert np.all(net.c == net.cfg.c0)  # equal concentrations throughout
+    assert picks["rl", False] == picks["rl", True] == v
+    assert picks["frozen", False] == r1  # the runner-up: v is suppressed by the repertoire covering it
+    assert picks["frozen", True] == r2  # the whole profile decides between equal matches
+
+
+def test_strength_is_the_exposure_of_the_provisional_winner_as_written_in_the_docs():
+    net = net_of()
+    rng = np.random.default_rng(5)
+    for _ in random_run(net, rng, 300):
+        pass
+    cfg, a = net.cfg, 3
+    P, c = net.P.copy(), net.c.copy()
+    beta = P[:, a]
+    v = int(np.argmax(beta * c))
+    idio = [(cfg.p_max - P[v, j]) / (cfg.p_max - cfg.p_min) for j in range(N_ANTIGENS)]
+    rho = [sum(P[k, j] * idio[j] for j in range(N_ANTIGENS)) / N_ANTIGENS for k in range(net.n)]
+    expected = [beta[k] + cfg.b_idio * c[v] / cfg.c0 * rho[k] for k in range(net.n)]
+    expected[v] = beta[v] - cfg.b_idio * cfg.k1 * sum(c[k] / cfg.c0 * rho[k] for k in range(net.n) if k != v) / (net.n - 1)
+    net.decide(a)
+    assert net.provisional == v
+    assert net.S == pytest.approx(expected)
+    d = (np.array(expected) - beta) / cfg.b_idio
+    assert net.c == pytest.approx(np.clip(c + cfg.rate * c * d + cfg.k2 * (cfg.c0 - c), cfg.c_min, cfg.c_max))
+    assert net.activation == pytest.approx(net.S * net.c)
+
+
+def test_a_repeatedly_penalised_dominant_antibody_is_abandoned_sooner_than_by_rl_only():
+    antigen = int(Antigen.MARKER_SEEN)
+    rl = first_switch(rl_only(), antigen, -STEP)
+    p0 = initial_paratopes(np.array([LS], float), NetworkConfig())[0]
+    assert rl == math.floor((p0[0] - p0[1]) / (NetworkConfig().eta * STEP / MAX_SCORE)) + 1  # P crosses the runner-up
+    for kw in ({}, {"frozen": True}):
+        penalised = first_switch(net_of(**kw), antigen, -STEP)
+        neutral = first_switch(net_of(**kw), antigen, 0)
+        assert penalised < rl
+        assert neutral is None or neutral > penalised  # the penalties hasten it, not exposure alone
+    assert first_switch(rl_only(), antigen, 0) is None
+
+
+def test_concentrations_make_the_full_network_differ_from_frozen_under_sustained_exposure():
+    """The exposed antibody is suppressed step after step: with evolving concentrations a leader that
+    is neither rewarded nor penalised gives way in time; with frozen concentrations it never does."""
+    antigen = int(Antigen.MARKER_UNSEEN)
+    assert first_switch(net_of(frozen=True), antigen, 0) is None
+    full = net_of()
+    assert first_switch(full, antigen, 0) is not None
+    v = antigen * POOL
+    assert full.c[v] < full.cfg.c0 < full.c[v + 1]  # the leader drained, its recogniser stimulated
+
+
+def test_rl_only_selects_argmax_p_over_all_forty():
     rng = np.random.default_rng(2)
     net = Network(seeded(rng), rng, idiotypic=False, frozen=True)
-    for antigen, k in random_run(net, rng, 3000):
-        assert k == int(np.argmax(net.P[antigen]))
+    for antigen, w in random_run(net, rng, 3000):
+        assert w == int(np.argmax(net.P[:, antigen]))
         assert np.all(net.c == net.cfg.c0)
 
 
-def test_frozen_idiotypic_collapses_to_argmax_p_but_full_network_does_not():
-    """With one antigen at a time, graded idiotopes and k1 = 1, equal concentrations keep the order of
-    P (docs/runtime.md); only evolving concentrations make the network choose otherwise."""
-    rng = np.random.default_rng(3)
-    frozen = Network(seeded(rng), rng, frozen=True)
-    for antigen, k in random_run(frozen, np.random.default_rng(4), 2000):
-        assert k == int(np.argmax(frozen.P[antigen]))
-    full = Network(seeded(np.random.default_rng(3)), rng)
-    differs = sum(k != int(np.argmax(full.P[a])) for a, k in random_run(full, np.random.default_rng(4), 2000))
-    assert differs > 0
+# -- recruitment, replacement ---------------------------------------------------------------------
 
 
-def test_idiotypic_difference_is_the_concentration_weighted_paratope_difference():
-    rng = np.random.default_rng(5)
-    net = Network(seeded(rng), rng)
-    for _ in random_run(net, rng, 200):
-        pass
-    a = 3
-    p, c = net.P[a].copy(), net.c[a].copy()
-    net.decide(a)
-    for i in range(POOL):
-        others = [k for k in range(POOL) if k != i]
-        d = sum(c[k] * (p[i] - p[k]) for k in others) / sum(c[k] for k in others)
-        assert net.S[i] == pytest.approx(p[i] + net.cfg.b_idio * d)
-    assert net.activation == pytest.approx(net.S * net.c[a])
-
-
-def penalise_until_switch(net: Network, antigen: int = 1, warmup: int = 60) -> int:
-    """Neutral scores for `warmup` steps, then -10 after every action: penalties until another antibody acts."""
+@pytest.mark.parametrize("kw", [{}, {"idiotypic": False, "frozen": True}])
+def test_a_group_that_keeps_failing_recruits_its_kin_then_returns_to_the_seeds(kw):
+    net = Network(seeded(np.random.default_rng(8), (0,) * POOL), np.random.default_rng(9), config_from_dict(
+        {"inherit_l": False}), **kw)
+    a = int(Antigen.NEAR_LEFT)
     t = 0.0
-    first = net.step(antigen, t, None)
-    for _ in range(warmup):
-        t += IR_PERIOD_S
-        assert net.step(antigen, t, 0) == first
-    for n in range(1, 1000):
-        t += IR_PERIOD_S
-        if net.step(antigen, t, -STEP) != first:
-            return n
-    raise AssertionError("never replaced")
-
-
-def test_penalised_antibody_is_replaced_later_with_concentrations_than_rl_only():
-    Ls = (100, 80, 60, 40, 20)
-    bound = math.floor((Ls[0] - NetworkConfig().replace_below) / STEP) + 1  # L falls below -14: failure
-    make = lambda **kw: Network(seeded(np.random.default_rng(6), Ls), np.random.default_rng(7), **kw)
-    rl_only = penalise_until_switch(make(idiotypic=False, frozen=True))
-    full = penalise_until_switch(make())
-    assert rl_only < full <= bound
-    # RL only gives way exactly when P falls below the runner-up's
-    p0 = initial_paratopes(np.array([Ls], float), NetworkConfig())[0]
-    assert rl_only == math.floor((p0[0] - p0[1]) / (NetworkConfig().eta * STEP / MAX_SCORE)) + 1
-
-
-def test_failure_floors_the_antibody_and_a_failed_group_restarts_from_the_seeds():
-    net = Network(seeded(np.random.default_rng(8), (0, 0, 0, 0, 0)), np.random.default_rng(9))
-    cfg = net.cfg
-    a, t = 2, 0.0
     net.step(a, t, None)
-    failed = []
+    chosen = []
     while net.group_resets == 0:
         t += IR_PERIOD_S
-        w = net.chosen
-        net.step(a, t, -MAX_SCORE)  # L = -20 < -14: the previous winner fails at once
+        chosen.append(net.chosen)
+        net.step(a, t, -MAX_SCORE)  # L = -20 < -14: the previous winner fails on a at once
         assert net.event.startswith("failed:score")
-        failed.append(w[1])
-        if net.group_resets == 0:
-            assert net.P[w] == cfg.p_min and net.c[w] == cfg.c_min and net.L[w] == 0
-            assert net.chosen != w
-    assert sorted(failed) == list(range(POOL))  # every member got its turn before the reset
-    assert net.failures == POOL
-    assert net.event == "failed:score;group_reset"
-    assert np.array_equal(net.P[a], net.P0[a]) and not net.failed[a].any()
+    homes = [h for h, _ in chosen]
+    assert sorted(k for h, k in chosen if h == a) == list(range(POOL))  # every member had its turn first
+    assert homes[:POOL] == [a] * POOL and homes[POOL] == KIN[a]  # then the kin antigen's antibody was recruited
+    assert net.recruitments >= 1 and net.event == "failed:score;group_reset"
+    group = slice(a * POOL, (a + 1) * POOL)
+    assert np.array_equal(net.P[group, a], net.P0[group, a]) and not net.failed[group, a].any()
+    recruit = chosen[POOL][0] * POOL + chosen[POOL][1]
+    assert net.P[recruit, a] == net.cfg.p_min  # the failed recruit stays failed on a ...
+    assert net.P[recruit, KIN[a]] == net.P0[recruit, KIN[a]]  # ... and is untouched on its own antigen
 
 
 def test_stall_fails_the_acting_antibody_every_stall_period():
-    net = Network(seeded(np.random.default_rng(10)), np.random.default_rng(11))
+    net = rl_only()
     steps_per_stall = math.ceil(net.cfg.stall_s / IR_PERIOD_S - 1e-9)
     net.step(0, 0.0, None)
     events = []
@@ -161,24 +180,95 @@ def test_stall_fails_the_acting_antibody_every_stall_period():
         if net.event:
             events.append(i)
     assert events == [steps_per_stall, 2 * steps_per_stall, 3 * steps_per_stall]
-    # an antigen change restarts the stall clock
-    net.step(4, 1000.0, 0)
+    net.step(4, 1000.0, 0)  # an antigen change restarts the stall clock
     net.step(0, 1000.0 + IR_PERIOD_S, 0)
     net.step(0, 1000.0 + net.cfg.stall_s - IR_PERIOD_S, 0)
     assert net.event is None
+
+
+# -- the mimic ------------------------------------------------------------------------------------
+
+
+def test_mimic_takes_the_next_ranked_about_half_the_time_while_stalled_and_is_rl_only_otherwise():
+    mimic = net_of(idiotypic=False, frozen=True, mimic=True)
+    a = int(Antigen.COLLISION_RIGHT)
+    n, second = 300, 0  # under the 60 s stall rule (312 steps), so P never changes
+    for i in range(n):
+        best = int(np.argmax(mimic.P[:, a]))
+        runner_up = int(np.argsort(-mimic.P[:, a], kind="stable")[1])
+        w = mimic.step(a, i * IR_PERIOD_S, None if i == 0 else 0, stalled=True)
+        assert w in (best, runner_up)
+        second += w == runner_up
+    assert abs(second - n * mimic.cfg.mimic_p) < 4 * math.sqrt(n * 0.25)  # binomial, 4 sigma
+    assert mimic.stall_picks == second
+    fresh = net_of(idiotypic=False, frozen=True, mimic=True)
+    for antigen, w in random_run(fresh, np.random.default_rng(3), 500):
+        assert w == int(np.argmax(fresh.P[:, antigen]))
+
+
+def test_mimic_draws_its_coin_from_its_own_stream():
+    """Its wheels get the same random draws as RL only's, so a run differs only where the coin acts."""
+    sensed = list(random_sensed(np.random.default_rng(4), 300))
+    wheels = {}
+    for name in ("idiotypic-off", "mimic"):
+        net = make_network(name, seeded(np.random.default_rng(1)), np.random.default_rng(2))
+        wheels[name] = [net.act(s, i * IR_PERIOD_S) for i, s in enumerate(sensed)]
+        if name == "mimic":
+            assert net.stall_picks == 0  # random readings never build a tally: the mimic never acted
+    assert wheels["mimic"] == wheels["idiotypic-off"]
+
+
+# -- bounds, finiteness, determinism ---------------------------------------------------------------
+
+
+@pytest.mark.parametrize("overrides", [
+    {},
+    {"rate": 0.3, "b_idio": 4.0, "k2": 0.0},  # violent growth: only the cap holds c
+    {"rate": 0.1, "k1": 3.0, "k2": 1.0, "c0": 0.5, "c_max": 1.5},  # violent suppression and relaxation
+    {"eta": 10.0, "k1": 10.0, "b_idio": 10.0, "rate": 0.033, "inherit_l": False},  # every bound at its largest
+])
+def test_state_stays_within_bounds_and_finite(overrides):
+    cfg = config_from_dict(overrides)
+    rng = np.random.default_rng(1)
+    net = Network(seeded(rng), rng, cfg)
+    for _ in random_run(net, rng, 3000):
+        assert np.all(net.c >= cfg.c_min) and np.all(net.c <= cfg.c_max)
+        assert np.all(net.P >= cfg.p_min) and np.all(net.P <= cfg.p_max)
+        assert np.all(np.isfinite(net.activation)) and np.all(np.isfinite(net.S))
+    for t, sensed in enumerate(random_sensed(rng, 1500)):  # the real act() path, Table 4 scores from sensed
+        left, right = net.act(sensed, t * IR_PERIOD_S)
+        assert math.isfinite(left) and math.isfinite(right)
+        assert np.all(net.c >= cfg.c_min) and np.all(net.c <= cfg.c_max)
 
 
 def test_same_seed_same_run_and_wheels():
     def trace(seed):
         rng = np.random.default_rng(seed)
         net = Network(random_antibodies(rng), rng)
-        out = []
-        for t, sensed in enumerate(random_sensed(np.random.default_rng(99), 1500)):
-            out.append((net.act(sensed, t * IR_PERIOD_S), str(net.introspect())))
-        return out
+        out = [(net.act(s, t * IR_PERIOD_S), str(net.introspect()))
+               for t, s in enumerate(random_sensed(np.random.default_rng(99), 1500))]
+        return out, net.digest
 
     assert trace(12) == trace(12)
     assert trace(12) != trace(13)
+
+
+# -- structure ------------------------------------------------------------------------------------
+
+
+def test_paratope_and_idiotope_matrices():
+    net = net_of()
+    cfg = net.cfg
+    P, I = net.paratope, net.idiotope
+    assert P.shape == I.shape == (N_ANTIGENS * POOL, N_ANTIGENS)
+    assert np.allclose(I, (cfg.p_max - P) / (cfg.p_max - cfg.p_min))
+    for i in range(net.n):
+        home = i // POOL
+        assert P[i, home] == pytest.approx(cfg.p_init_lo + (cfg.p_init_hi - cfg.p_init_lo) * (1 - (i % POOL) / 4))
+        for j in range(N_ANTIGENS):
+            if j != home:
+                assert P[i, j] == (cfg.p_kin if KIN.get(home) == j else cfg.p_prior)
+    assert {(a, b) for a, b in KIN.items()} == {(2, 5), (5, 2), (3, 6), (6, 3), (4, 7), (7, 4)}
 
 
 def test_unseeded_antibodies_come_from_the_generator_and_start_equal():
@@ -187,34 +277,20 @@ def test_unseeded_antibodies_come_from_the_generator_and_start_equal():
     assert len(a) == N_ANTIGENS and all(len(g) == POOL for g in a)
     net = Network(a, np.random.default_rng(0))
     cfg = net.cfg
-    assert np.all(net.P == (cfg.p_init_lo + cfg.p_init_hi) / 2)
+    assert np.all(net.P[np.arange(net.n), net.home] == (cfg.p_init_lo + cfg.p_init_hi) / 2)
 
 
-def test_paratope_and_idiotope_matrices():
-    net = Network(seeded(np.random.default_rng(15)), np.random.default_rng(0))
-    P, I = net.paratope, net.idiotope
-    assert P.shape == I.shape == (N_ANTIGENS * POOL, N_ANTIGENS)
-    assert np.array_equal(I, 1.0 - P)
-    home = np.arange(N_ANTIGENS * POOL) // POOL
-    for i in range(N_ANTIGENS * POOL):
-        assert P[i, home[i]] == net.P[home[i], i % POOL]
-        assert np.all(np.delete(P[i], home[i]) == P_OFF)
-    assert np.all(net.P[:, 0] == net.cfg.p_init_hi) and np.all(net.P[:, -1] == net.cfg.p_init_lo)
-
-
-def test_introspection_names_the_choice_and_the_candidates():
+def test_introspection_names_the_choice_and_the_best_candidates():
     rng = np.random.default_rng(16)
     net = Network(seeded(rng), rng)
     sensed = list(random_sensed(rng, 2))
     net.act(sensed[0], 0.0)
-    first = net.introspect()
-    assert first["reward"] is None
+    assert net.introspect()["reward"] is None
     net.act(sensed[1], IR_PERIOD_S)
     info = net.introspect()
-    a, k = info["chosen"]
-    assert a == int(sensed[1].antigen)
-    assert len(info["activation"]) == len(info["concentration"]) == POOL
-    assert info["activation"][k] == max(info["activation"])
+    home, k = info["chosen"]
+    assert info["candidates"][0] == home * POOL + k and info["activation"][0] == max(info["activation"])
+    assert len(info["activation"]) == len(info["concentration"]) == len(info["paratope"]) == 5
     assert isinstance(info["reward"], int)
 
 
@@ -226,26 +302,62 @@ def test_mismatched_antibody_sets_are_refused():
         Network([g[:4] if i == 3 else g for i, g in enumerate(groups)], np.random.default_rng(0))
 
 
+def test_every_variant_builds_and_the_unseeded_one_takes_no_seeds():
+    for name, v in VARIANTS.items():
+        net = make_network(name, None if not v.seeded else seeded(np.random.default_rng(0)), np.random.default_rng(0))
+        assert (net.idiotypic, net.frozen, net.mimic) == (v.idiotypic, v.frozen, v.mimic)
+    with pytest.raises(ValueError, match="no seeds"):
+        make_network("unseeded", seeded(np.random.default_rng(0)), np.random.default_rng(0))
+
+
+def test_initial_paratopes_follow_the_rank_of_L_within_each_group():
+    cfg = NetworkConfig()
+    L = np.array([[420, 530, 360, 1540, 25960], [0, 0, 10, 10, 20], [5, 5, 5, 5, 5]], float)
+    assert initial_paratopes(L, cfg) == pytest.approx(np.array([
+        [0.625, 0.75, 0.5, 0.875, 1.0],  # an outlier does not crush the others together
+        [0.5625, 0.5625, 0.8125, 0.8125, 1.0],  # ties share their mean rank
+        [0.75] * 5,  # all equal: the midpoint
+    ]))
+
+
+# -- the config: TOML, value checks ------------------------------------------------------------------
+
+
 def test_config_from_toml(tmp_path):
     path = tmp_path / "net.toml"
-    path.write_text("rate = 0.3\nk2 = 0.05\ninherit_l = false\nstall_s = 30\n")
+    path.write_text("rate = 0.03\nk2 = 0.02\ninherit_l = false\nstall_s = 30\np_kin = 0.3\n")
     cfg = load_config(path)
-    assert (cfg.rate, cfg.k2, cfg.inherit_l, cfg.stall_s) == (0.3, 0.05, False, 30.0)
+    assert (cfg.rate, cfg.k2, cfg.inherit_l, cfg.stall_s, cfg.p_kin) == (0.03, 0.02, False, 30.0, 0.3)
     assert cfg.c_max == NetworkConfig().c_max
     assert load_config(None) == NetworkConfig()
+
+
+def test_every_default_is_within_its_bounds_and_every_number_has_bounds():
+    numbers = [k for k, v in NetworkConfig().to_dict().items() if not isinstance(v, bool)]
+    assert sorted(numbers) == sorted(BOUNDS)
+    NetworkConfig().check()
 
 
 @pytest.mark.parametrize("text, message", [
     ("rte = 0.3\n", "unknown key(s) rte"),
     ('rate = "fast"\n', "rate = 'fast' is not a number"),
     ("inherit_l = 1\n", "inherit_l = 1 is not true or false"),
-    ("k2 = 1.5\n", "k2 must be in [0, 1)"),
-    ("c_min = 0.0\n", "need 0 < c_min <= c0 <= c_max"),
+    ("k2 = 1.5\n", "k2 = 1.5 is outside [0, 1]"),
+    ("rate = 1e300\n", "rate = 1e+300 is outside [0, 1]"),  # a huge finite constant, NaN from step 1 before
+    ("c_max = 1e300\n", "c_max = 1e+300 is outside"),
+    ("b_idio = 1e12\n", "b_idio = 1e+12 is outside [0, 10]"),
+    (f"eta = {'9' * 400}\n", "eta is too large"),
+    ("c_min = 5.0\n", "need 0 < c_min <= c0 <= c_max"),
+    ("c0 = 4.0\n", "need 0 < c_min <= c0 <= c_max"),
+    ("p_prior = 1.5\n", "p_prior = 1.5 is outside [0, 1]"),
+    ("p_init_lo = 0.9\np_init_hi = 0.6\n", "need p_min <= p_init_lo <= p_init_hi <= p_max"),
+    ("rate = 0.5\n", "for a stable update"),
+    ("k1 = 8.0\nrate = 0.05\n", "for a stable update"),
     ("eta = nan\n", "eta = nan is not a finite number"),
     ("rate = \n", "not valid TOML"),
     ("[network]\nrate = 0.3\n", "unknown key(s) network"),
 ])
-def test_bad_config_names_the_key(tmp_path, text, message):
+def test_bad_config_names_the_file_and_the_key(tmp_path, text, message):
     path = tmp_path / "bad.toml"
     path.write_text(text)
     with pytest.raises(UserError) as err:
@@ -257,13 +369,3 @@ def test_bad_config_names_the_key(tmp_path, text, message):
 def test_missing_config_file(tmp_path):
     with pytest.raises(UserError, match="cannot read"):
         load_config(tmp_path / "nope.toml")
-
-
-def test_initial_paratopes_follow_the_rank_of_L_within_each_group():
-    cfg = NetworkConfig()
-    L = np.array([[420, 530, 360, 1540, 25960], [0, 0, 10, 10, 20], [5, 5, 5, 5, 5]], float)
-    assert initial_paratopes(L, cfg) == pytest.approx(np.array([
-        [0.625, 0.75, 0.5, 0.875, 1.0],  # an outlier does not crush the others together
-        [0.5625, 0.5625, 0.8125, 0.8125, 1.0],  # ties share their mean rank
-        [0.75] * 5,  # all equal: the midpoint
-    ]))

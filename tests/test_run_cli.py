@@ -19,7 +19,8 @@ from seeds.seedfile import EXAMPLE, Antibody, Provenance, SeedFile, now, save
 SEEDTOOL = Path(sys.executable).with_name("seedtool")
 needs_sim = pytest.mark.skipif(importlib.util.find_spec("pybullet") is None or
                                importlib.util.find_spec("sim.robot") is None, reason="the simulator is missing")
-REQUIRED = {"completed", "time_s", "collisions", "doors", "q", "switches", "seed", "tool_version"}
+REQUIRED = {"completed", "time_s", "collisions", "doors", "q", "stalls", "stalled_s", "switches", "recruitments", "seed",
+            "tool_version"}
 L_, R_ = Side.LEFT, Side.RIGHT
 
 
@@ -143,8 +144,8 @@ def test_json_summary_and_step_log(tmp_path, good_seeds):
     steps = [json.loads(line) for line in (tmp_path / "out" / "steps.jsonl").read_text().splitlines()]
     assert len(steps) == result["steps"] > 100
     for row in steps:
-        assert {"t", "antigen", "chosen", "activation", "concentration", "reward"} <= set(row)
-        assert row["chosen"][0] == row["antigen"] and len(row["activation"]) == 5
+        assert {"t", "antigen", "chosen", "candidates", "activation", "concentration", "reward"} <= set(row)
+        assert row["candidates"][0] == row["chosen"][0] * 5 + row["chosen"][1] and len(row["activation"]) == 5
     assert steps[0]["reward"] is None and all(isinstance(r["reward"], int) for r in steps[1:])
     assert (tmp_path / "out" / "trajectory.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # same seed, same run: the summary and every logged step
@@ -157,7 +158,8 @@ def test_json_summary_and_step_log(tmp_path, good_seeds):
 
 @needs_sim
 @pytest.mark.parametrize("args", [
-    ("--ablation", "idiotypic-off"), ("--ablation", "frozen"), ("--ablation", "unseeded"), ("--controller", "hand"),
+    ("--ablation", "idiotypic-off"), ("--ablation", "frozen"), ("--ablation", "mimic"), ("--ablation", "unseeded"),
+    ("--controller", "hand"),
 ])
 def test_ablations_and_hand_controller_run(tmp_path, args):
     result = one_json(seedtool("run", "--json", *args, "--max-time", "10", "--out", "o", cwd=tmp_path))
