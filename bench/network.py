@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from ais_runtime.network import Network
+from ais_runtime.controllers import VARIANTS, make_network
 from seeds.loop import run
 from seeds.seedfile import EXAMPLE, load
 from sim.supervisor import TIME_LIMIT_S
@@ -62,16 +62,16 @@ def main() -> None:
     seen = record(args.world, args.seed, args.record_s)
     antigens = np.bincount([int(s.antigen) for _, s in seen], minlength=8)
     results = {}
-    for mode, kw in {"full": {}, "idiotypic-off": {"idiotypic": False, "frozen": True}}.items():
-        net = Network(load(EXAMPLE).antibodies, np.random.default_rng(args.seed), **kw)
+    for mode in (v for v in VARIANTS if VARIANTS[v].seeded):
+        net = make_network(mode, load(EXAMPLE).antibodies, np.random.default_rng(args.seed))
         timed(net.act, seen, 2000)  # warm-up
         results[mode] = summary(timed(net.act, seen, args.steps))
-    net = Network(load(EXAMPLE).antibodies, np.random.default_rng(args.seed))
+    net = make_network("none", load(EXAMPLE).antibodies, np.random.default_rng(args.seed))
     net.step(0, 0.0, None)
     decide_learn = timed(lambda s, t: net.step(int(s.antigen), t, 0), seen, args.steps)
     print(json.dumps({
         "benchmark": "ais_runtime.network step",
-        "what": "act(): Table 4 score + learn (P, L, replacement) + decide (idiotypic + Farmer) + wheels",
+        "what": "act(): Table 4 score + learn (P, L, replacement) + decide (two rounds + Farmer) + wheels",
         "target_median_us": 100,
         "steps": args.steps,
         "recorded_steps": len(seen),

@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from ais_runtime.controllers import AIS, HAND
+from experiments.ais import differing, q_all
 from experiments.episodes import episode_spec
 from experiments.gap import LEVELS, NEUTRAL
 from experiments.paper import SIGNIFICANCE as SIG
@@ -32,7 +33,6 @@ from experiments.stats import (
 from seeds.antigens import Antigen
 from seeds.behaviours import Behaviour, BehaviourType, Side
 from seeds.files import write_atomic
-from seeds.metrics import quality
 
 TRIAL = "adapt"
 REPEATS = 20  # our choice: episodes per situation and controller (the issue asks for at least 20)
@@ -102,8 +102,10 @@ def sabotage(text: str, antigens: Sequence[Antigen] = SABOTAGED) -> str:
     return seedfile.dumps(replace(sf, provenance=prov, antibodies=tuple(tuple(g) for g in groups)), "json").decode()
 
 
-def units(situations: Sequence[Situation], sources: dict[str, Path], repeats: int, seed: int) -> list[Unit]:
-    """Every episode: the seeded variants per situation, the baselines once per environment."""
+def units(situations: Sequence[Situation], sources: dict[str, Path], repeats: int, seed: int,
+          config: dict | None = None) -> list[Unit]:
+    """Every episode: the seeded variants per situation, the baselines once per environment; `config`:
+    network constants that differ from the defaults (every network variant gets them)."""
     from sim.world import world_spec
 
     found, envs = [], {}
@@ -117,13 +119,14 @@ def units(situations: Sequence[Situation], sources: dict[str, Path], repeats: in
         for v in SEEDED:
             for k in range(repeats):
                 found.append(Unit(f"{TRIAL}/{sit.name}/{v}/e{k:03d}", episode_spec(
-                    spec, AIS, derived_seed(seed, TRIAL, sit.env, k), ablation=v, seeds=text, perturbation=pert)))
+                    spec, AIS, derived_seed(seed, TRIAL, sit.env, k), ablation=v, seeds=text, perturbation=pert, config=config)))
     for env, (spec, pert) in envs.items():
         for b in BASELINES:
             for k in range(repeats):
                 kind, ablation = (HAND, "none") if b == HAND else (AIS, b)
                 found.append(Unit(f"{TRIAL}/env/{env}/{b}/e{k:03d}", episode_spec(
-                    spec, kind, derived_seed(seed, TRIAL, env, k), ablation=ablation, perturbation=pert)))
+                    spec, kind, derived_seed(seed, TRIAL, env, k), ablation=ablation, perturbation=pert,
+                    config=None if kind == HAND else config)))
     return found
 
 
@@ -144,11 +147,6 @@ def _runs(results: dict[str, dict], prefix: str) -> list[dict]:
     return [r for k, r in sorted(results.items()) if k.startswith(prefix)]
 
 
-def q_all(r: dict) -> float:
-    """q with the supervisor's penalised time t_i, defined for failed runs too (section 4.2 and 5.1)."""
-    return quality(r["t_i"], r["collisions"])
-
-
 def values(runs: list[dict], measure: str) -> list[float]:
     """Per run, or per stall for `escape` (the seconds from a stall's detection to the escape)."""
     if measure == "escape":
@@ -156,13 +154,6 @@ def values(runs: list[dict], measure: str) -> list[float]:
     if measure == "q_all":
         return [q_all(r) for r in runs]
     return [float(r[measure]) for r in runs if r.get(measure) is not None]
-
-
-def differing(runs: list[dict], rl: list[dict]) -> int | None:
-    """How many episodes chose another sequence of antibodies than RL only did (same episode seeds)."""
-    if not rl or any(r.get("digest") is None for r in runs):
-        return None
-    return sum(a["digest"] != b["digest"] for a, b in zip(runs, rl))
 
 
 SUMMARY = ("runs", "completed %", "time_s", "collisions", "q", "q_all", "stalls", "escape mean", "escape median",
@@ -359,7 +350,7 @@ def draw_run(path: Path, spec: dict, title: str) -> dict:
         for a, b in stalls:
             ax.axvspan(a, b, color="tab:orange", alpha=0.25, linewidth=0)
     done = "completed" if status.completed else "not completed"
-    fig.suptitle(f"{title}: {done} in {status.time_s:.0f} s, {status.collisions} collisions, "
-                 f"{status.stalls} stalls (shaded), {net.switches} switches, {net.recruitments} recruitments")
+    fig.suptitle(f"{title}: {done} in {status.time_s:.0f} s\n{status.collisions} collisions, {status.stalls} "
+                 f"stalls (shaded), {net.switches} switches, {net.recruitments} recruitments", fontsize=10)
     save_png(fig, path)
     return {"completed": bool(status.completed), "time_s": status.time_s, "stalls": status.stalls}

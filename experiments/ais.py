@@ -91,7 +91,16 @@ def summary(runs: list[dict]) -> dict:
         "time_s": mean([r["time_s"] for r in runs]), "collisions": mean([r["collisions"] for r in runs]),
         "q": mean([r["q"] for r in done]), "q_all": mean([q_all(r) for r in runs]),
         "failures": mean([r["failures"] for r in runs if r["failures"] is not None]),
+        "stalls": mean([r["stalls"] for r in runs if r.get("stalls") is not None]),
+        "switches": mean([r["switches"] for r in runs if r.get("switches") is not None]),
     }
+
+
+def differing(runs: list[dict], twin: list[dict]) -> int | None:
+    """Episodes (same seeds) in which the two chose different sequences of antibodies."""
+    if not twin or any(r.get("digest") is None for r in (*runs, *twin)):
+        return None
+    return sum(a["digest"] != b["digest"] for a, b in zip(runs, twin))
 
 
 def q_all(r: dict) -> float:
@@ -120,7 +129,8 @@ def grouped(results: dict[str, dict], depth: int) -> dict[tuple[str, ...], list[
     return out
 
 
-SUMMARY_COLUMNS = ("runs", "completed", "rate", "time_s", "collisions", "q", "q_all", "failures")
+SUMMARY_COLUMNS = ("runs", "completed", "rate", "time_s", "collisions", "q", "q_all", "failures", "stalls", "switches",
+                   "differ")
 TESTS = ("rate", "time_s", "collisions", "q", "q_all")
 
 
@@ -149,10 +159,14 @@ def write_report(out: Path, results: dict[str, dict], header: str, notes: list[s
         rows = []
         for c in conds:
             s = summary(by[(w, c)])
+            twin = by.get((w, c.replace("seeded-", "idiotypic-off-", 1))) if c.startswith("seeded-") else None
+            s["differ"] = differing(by[(w, c)], twin)
             rows.append([c, *(s[k] for k in SUMMARY_COLUMNS)])
             summary_rows.append([w, c, *(s[k] for k in SUMMARY_COLUMNS)])
         md.append("rate: completed %; time_s and collisions over all runs; q over completed runs (the paper's); "
-                  "q_all = (t_i + 8c)/2 with the supervisor's penalised time, over all runs.\n")
+                  "q_all = (t_i + 8c)/2 with the supervisor's penalised time, over all runs; failures (antibody "
+                  "replacements), stalls (sim/supervisor.py) and antibody switches per run; differ: episodes in which "
+                  "the seeded network chose another sequence of antibodies than its idiotypic-off twin.\n")
         md.append(markdown_table(["condition", *SUMMARY_COLUMNS], rows))
         pairs = comparisons(conds)
         if pairs:

@@ -183,8 +183,10 @@ def adapt(
                                    "docs/runtime.md)."),
     seeds: list[str] = typer.Option(None, "--seeds", help="NAME=FILE: the seed file for source NAME, world1 or "
                                     "world2 (default: seeds/reference/<NAME>-5x5.seed.json)."),
+    config: Path = typer.Option(None, "--config", help="TOML file overriding the network constants "
+                                "(docs/runtime.md); recorded in every episode, so use another --out."),
     picture: str = typer.Option("trap-world2-seeds", "--picture", help="Situation of the one-run picture "
-                                "(full network, episode 0); 'none' for no picture."),
+                                "(full network, episode 0), or none (default: trap-world2-seeds)."),
     out: Path = typer.Option(None, "--out", help=_OUT),
     workers: int = typer.Option(None, "--workers", min=1, help=_WORKERS),
     seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, help="Seed every episode's seed is derived from."),
@@ -194,6 +196,7 @@ def adapt(
 ) -> None:
     """Where adaptation matters: seeds in other worlds, under the reality gap, sabotaged, and in a trap
     world; the full network against RL only, frozen concentrations, the stall mimic, unseeded and hand."""
+    from ais_runtime.config import NetworkConfig, load_config
     from experiments import adapt as exp
     from experiments.ais import seed_sources, warn
     from experiments.runner import run_units
@@ -210,14 +213,17 @@ def adapt(
         notes.append(f"{sit.name}: no seeds for {sit.source}; not run")
     chosen = [s for s in chosen if s.source in sources]
     warn(notes)
+    defaults = NetworkConfig().to_dict()
+    changed = {k: v for k, v in load_config(config).to_dict().items() if v != defaults[k]} or None
     store, n, backend = _common(out, "adapt", workers, backend, scheduler)
-    units = exp.units(chosen, sources, repeats or exp.REPEATS, seed)
+    units = exp.units(chosen, sources, repeats or exp.REPEATS, seed, changed)
     began = time.perf_counter()
     run_units(units, store, backend=backend, workers=n, scheduler=scheduler, progress=_progress(quiet, _episode_line))
     wall = time.perf_counter() - began
     results = store.scan(exp.TRIAL)
     sim_s = sum(results[u.key]["time_s"] for u in units if u.key in results)
-    extra = (f"This invocation: {len(units)} episodes ({sim_s:.0f} simulated s) in {wall:.0f} s wall, "
+    extra = (f"Network constants changed from the defaults: {changed}. " if changed else "") + (
+             f"This invocation: {len(units)} episodes ({sim_s:.0f} simulated s) in {wall:.0f} s wall, "
              f"{sim_s / max(wall, 1e-9):.0f}x real time on {n} workers (finished episodes of an earlier "
              f"invocation are not re-run and cost nothing here).")
     path = exp.write_report(store.out, results, chosen, _header("adapt", store, n, backend, seed, extra), notes)
