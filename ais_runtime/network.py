@@ -260,6 +260,11 @@ class Network:
     # -- introspection --------------------------------------------------------------------------
 
     @property
+    def winner(self) -> int | None:
+        """Index a * pool + k of the antibody acting now."""
+        return self._winner
+
+    @property
     def chosen(self) -> tuple[int, int] | None:
         """(home antigen, k) of the antibody acting now."""
         return None if self._winner is None else divmod(self._winner, self.pool)

@@ -318,13 +318,12 @@ def draw_run(path: Path, spec: dict, title: str) -> dict:
     def observe(net, time_s, sensed, speeds):
         t.append(time_s)
         antigen.append(int(sensed.antigen))
-        chosen.append(net._winner)
+        chosen.append(net.winner)
         conc.append(net.c.copy())
 
     status, net, robot = run_episode(spec, observe)
     t, antigen, chosen, conc = np.array(t), np.array(antigen), np.array(chosen), np.array(conc)
-    sup = robot.supervisor
-    stalls = list(sup.stall_intervals) + ([(sup._stalled_since, sup.time_s)] if sup._stalled_since is not None else [])
+    stalls = robot.supervisor.stall_spans()
     fig = figure(11, 7.5)
     axes = [fig.add_subplot(3, 1, i, **({} if i == 1 else {"sharex": fig.axes[0]})) for i in (1, 2, 3)]
     own = net.home[chosen] == antigen

@@ -105,10 +105,14 @@ class Supervisor:
                 self._stalled_since, self._stall_centre = self.time_s, (float(centre[0]), float(centre[1]))
                 self.stalls += 1
 
+    def stall_spans(self) -> list[tuple[float, float]]:
+        """(detected, escaped) times of every stall so far; one still going ends now."""
+        open_ = [] if self._stalled_since is None else [(self._stalled_since, self.time_s)]
+        return self.stall_intervals + open_
+
     def stall_durations(self) -> list[float]:
         """Seconds from detection to escape of every stall so far; one still going counts until now."""
-        open_ = [] if self._stalled_since is None else [self.time_s - self._stalled_since]
-        return [b - a for a, b in self.stall_intervals] + open_
+        return [b - a for a, b in self.stall_spans()]
 
     def tick(self, dt: float) -> None:
         self.steps += 1
