@@ -25,6 +25,8 @@ BAD = {
     "experiment ga": [["--repeats", HUGE], ["--hand-runs", "100001"], ["--scenarios", ","], ["--scenarios", "single-9999"],
                       ["--seed", str(MAX_SEED + 1)], ["--workers", "100000"], ["--backend", "x"], ["--out", "/proc/x"]],
     "experiment ais": [["--repeats", "0"], ["--worlds", ","], ["--seed", "-1"], ["--out", "/proc/x"]],
+    "experiment adapt": [["--repeats", HUGE], ["--seed", str(MAX_SEED + 1)], ["--workers", "100000"],
+                         ["--config", "/nonexistent.toml"]],
     "experiment gap": [["--repeats", HUGE], ["--levels", "nope"]],
 }
 
