@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import logging
-import re
 import signal
 import sys
 from pathlib import Path
@@ -13,7 +12,6 @@ import typer
 
 from seeds import MAX_SEED
 from seeds.errors import UserError
-from seeds.robot import IR_PERIOD_S
 
 DEFAULT_NAME = "epuck"
 
@@ -23,15 +21,10 @@ _ENDPOINT_HELP = "a zenoh endpoint such as tcp/192.168.1.20:7447; repeat for mor
 
 
 def _pace(clock: str) -> float:
-    """--clock -> the least wall time between two steps."""
-    if clock == "lockstep":
-        return 0.0
-    if clock == "realtime":
-        return IR_PERIOD_S
-    m = re.fullmatch(r"x(\d+(?:\.\d*)?)", clock)
-    if m and float(m.group(1)) > 0:
-        return IR_PERIOD_S / float(m.group(1))
-    raise UserError(f"--clock {clock!r}: expected lockstep, realtime or xN (e.g. x4)")
+    """--clock -> the least wall time between two steps (0 in lock step), parsed as every mock parses it."""
+    from bridge.mock_link import Clock
+
+    return Clock.parse(clock).interval_s or 0.0
 
 
 def _serve(robot_spec: str, name: str, zenoh_config: Path | None, listen: list[str] | None,

@@ -31,11 +31,12 @@ WAIT_S = 5.0  # upper bound for anything these tests wait on
 
 
 def _controller(kind: str, seed: int):
-    from ais_runtime.config import load_config
-    from seedtool.run import Ablation, ControllerKind, make_controller
+    from ais_runtime.controllers import make_controller, reference_seeds
+    from seeds.seedfile import load
 
     rng = np.random.default_rng(seed)
-    return make_controller(ControllerKind(kind), Ablation.none, None, load_config(None), rng, "world1")[0]
+    antibodies = load(reference_seeds("world1")).antibodies if kind == "ais" else None
+    return make_controller(kind, "none", antibodies, rng)
 
 
 class _Wire(_Quantised):
