@@ -40,6 +40,8 @@ class NetworkConfig:
     # Replacement (section 4.2 rules, reused in the short-term phase).
     replace_below: float = float(REPLACE_BELOW)  # [C for the GA phase] an antibody whose L on an antigen falls below fails
     stall_s: float = STALL_S  # [C for the GA phase] the acting antibody fails when the antigen is unchanged this long
+    evidence_s: float = STALL_S  # [I] an antigen unchanged and unrewarded this long under one antibody counts as
+    #                              much against it as a failure (idiotope 1): the stall rule graded, on its timescale
     inherit_l: bool = True  # [I] the runtime L starts at the seed's L (False: at 0, like a new GA behaviour)
     # The non-immune mimic (Whitbrook et al. 2010, "Mimicking ..."): RL only plus a random alternative when stalled.
     mimic_p: float = 0.5  # [C abstract] probability of taking the next-ranked antibody while stalled
@@ -85,7 +87,7 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "c0": (1e-6, 1e6), "c_min": (1e-6, 1e6), "c_max": (1e-6, 1e6),
     "rate": (0.0, 1.0), "k2": (0.0, 1.0),
     "replace_below": (-1e9, 0.0),  # L is a sum of Table 4 scores (|r| <= 20 per step)
-    "stall_s": (1e-3, 1e6),
+    "stall_s": (1e-3, 1e6), "evidence_s": (1e-3, 1e6),
     "mimic_p": (0.0, 1.0),
 }
 

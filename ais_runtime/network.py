@@ -3,20 +3,27 @@
 Antibody i = a * 5 + k is the k-th behaviour evolved for antigen a (its "home"). Every antibody has a
 paratope for every antigen: P is 40 x 8, the home entry from the seed's L, every other entry from a
 prior (p_kin for the kin antigen, p_prior otherwise) that reinforcement raises or lowers whenever the
-antibody acts on that antigen. The idiotope is derived from the whole row of P: I = (p_max - P) / (p_max
-- p_min), the antibody's graded disallowance, largest on the antigens it matches worst. One control
-step, for the present antigen a:
+antibody acts on that antigen. The idiotope is derived from P: I = max(P0 - P, 0) / (p_max - p_min),
+the match an antibody has lost since the seeds, antigen by antigen (0 while it holds or beats its seeded
+P, 1 at most). The antibody acting on an antigen that has neither changed nor rewarded it for tau
+seconds carries at least tau / evidence_s there: the seed paper's stall rule, graded. One control step,
+for the present antigen a:
 
     learn     the previous winner w, used on antigen a', gets the Table 4 score r:
               L[w, a'] += r,  P[w, a'] = clip(P[w, a'] + eta * r / MAX_SCORE, p_min, p_max);
               it fails on a' if L[w, a'] < replace_below, or if the antigen has not changed for stall_s
     round 1   beta = P[:, a];  the provisional winner v = argmax beta * c
-    round 2   v exposes its idiotope; each antibody k recognises it by rho[k] = P[k, :] . I[v, :] / 8:
-              D[k] = (c[v] / c0) * rho[k]                         k != v, stimulated (it covers v's weaknesses)
-              D[v] = -k1 * mean_{k != v} (c[k] / c0) * rho[k]      v, suppressed by its recognisers
+    round 2   v exposes its idiotope; each antibody k recognises it by rho[k] = P[k, :] . I[v, :]:
+              D[k] = (c[v] / c0) * rho[k]                         k != v, stimulated (it covers v's failures)
+              D[v] = -k1 * sum_{k != v} (c[k] / c0) * rho[k]       v, suppressed by its recognisers
               S = beta + b_idio * D                                 (strength)
     Farmer    c += rate * c * D + k2 * (c0 - c), within [c_min, c_max]
     select    w = argmax S * c over all 40 (the lowest index on ties), which acts through wheels()
+
+So an antibody that is holding its own (rewarded, or not yet penalised, on an antigen that keeps changing)
+has no idiotope to expose, and the network chooses as RL only does; the evidence that it is failing
+(net penalties, an unchanged and unrewarded antigen) makes it recognisable, suppresses it in proportion
+and stimulates the antibodies that match where it fails.
 
 RL only (idiotypic=False, frozen=True) selects argmax P[:, a]; frozen keeps c at c0 (Whitbrook's S2).
 The mimic (mimic=True, with RL only) takes the next-ranked antibody with probability mimic_p while the
@@ -139,6 +146,7 @@ class Network:
         self.P = self.P0.copy()
         self.L = self.L0.copy()
         self.c = np.full(self.n, self.cfg.c0)
+        self._unrewarded_since: float | None = None  # when the acting antibody's stall clock started
         self.failed = np.zeros(self.P.shape, dtype=bool)
         self.group_resets = self.failures = self.switches = self.recruitments = 0
         self.foreign_steps = self.stall_picks = self.steps = 0
@@ -161,8 +169,16 @@ class Network:
 
     @property
     def idiotope(self) -> np.ndarray:
-        """The idiotope derived from P: graded disallowance, 1 where an antibody matches not at all."""
-        return (self.cfg.p_max - self.P) / self._span
+        """The idiotope derived from P: the match lost since the seeds, max(P0 - P, 0) / (p_max - p_min)
+        (the stall share of the acting antibody, which depends on the time, is added in decide)."""
+        return np.maximum(self.P0 - self.P, 0.0) / self._span
+
+    def stall_share(self, t: float | None) -> float:
+        """tau / evidence_s (at most 1) for the acting antibody: tau is the time since the antigen changed, the
+        acting antibody changed or it was last rewarded; 0 without a time."""
+        if t is None or self._unrewarded_since is None:
+            return 0.0
+        return min(1.0, max(0.0, t - self._unrewarded_since) / self.cfg.evidence_s)
 
     # -- one step -----------------------------------------------------------------------------
 
@@ -178,6 +194,8 @@ class Network:
         self.P[w, g] = min(cfg.p_max, max(cfg.p_min, self.P[w, g] + cfg.eta * reward / MAX_SCORE))
         if antigen != g:
             self._last_change_t = t
+        if antigen != g or reward > 0:
+            self._unrewarded_since = t
         if self.L[w, g] < cfg.replace_below:
             self._fail(w, g, "score")
         elif t - self._last_change_t >= cfg.stall_s:
@@ -198,19 +216,23 @@ class Network:
             self.group_resets += 1
             self.event = f"failed:{why};group_reset"
 
-    def decide(self, antigen: int, stalled: bool = False) -> int:
-        """Run both rounds (and the concentrations) for the present antigen; the winner's index."""
+    def decide(self, antigen: int, stalled: bool = False, t: float | None = None) -> int:
+        """Run both rounds (and the concentrations) for the present antigen at time t (None: no stall
+        clock); the winner's index."""
         cfg = self.cfg
         a = int(antigen)
         beta = self.P[:, a]
         c = self.c
         if self._b:
             v = int((beta * c).argmax())
-            rho = self.P @ ((cfg.p_max - self.P[v]) / self._span) / N_ANTIGENS  # recognition of v's idiotope
+            idio = np.maximum(self.P0[v] - self.P[v], 0.0) / self._span
+            if v == self._winner and a == self._winner_antigen:
+                idio[a] = max(idio[a], self.stall_share(t))
+            rho = self.P @ idio  # recognition of v's idiotope
             rho[v] = 0.0
             rel = c / cfg.c0
             d = rel[v] * rho
-            d[v] = -cfg.k1 * float(rel @ rho) / (self.n - 1)
+            d[v] = -cfg.k1 * float(rel @ rho)
             s = beta + self._b * d
             if self._grow_c:
                 np.clip(c + cfg.rate * c * d + cfg.k2 * (cfg.c0 - c), cfg.c_min, cfg.c_max, out=c)
@@ -227,6 +249,8 @@ class Network:
             w = int(act.argmax())
         self.S, self.activation = s, act
         last = self._last_pick[a]
+        if w != self._winner or a != self._winner_antigen:
+            self._unrewarded_since = t
         if last != -1 and last != w:
             self.switches += 1
         if self.home[w] != a:
@@ -245,7 +269,7 @@ class Network:
             self.learn(reward, antigen, t)
         else:
             self.reward = self.event = None
-        return self.decide(antigen, stalled)
+        return self.decide(antigen, stalled, t)
 
     def act(self, sensed: Sensed, t: float) -> tuple[float, float]:
         """seeds.loop.Controller: score the last action, pick an antibody, return its wheel speeds."""
