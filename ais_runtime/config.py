@@ -30,18 +30,20 @@ class NetworkConfig:
     p_kin: float = 0.4  # [I] ... for the kin antigen (near <-> collision on the same side): plausible, still below the seeds
     eta: float = 0.1  # [I] RL step: P += eta * r / MAX_SCORE, so a full Table 4 score moves P by eta
     # The idiotypic round and the concentrations (Farmer et al. 1986, one Euler step per control period).
-    b_idio: float = 0.3  # [I] weight of the idiotypic term in the strength S = P + b_idio * D
+    # b_idio and rate were chosen on a tuning set by a pre-registered criterion (docs/runtime.md).
+    b_idio: float = 0.05  # [I, tuned] weight of the idiotypic term in the strength S = P + b_idio * D
     k1: float = 1.0  # [I] Farmer's k1: suppression of the exposed antibody against stimulation of its recognisers
     c0: float = 1.0  # [I] initial and resting concentration of every antibody
     c_min: float = 0.1  # [I] floor: growth is multiplicative in c, so c = 0 could never recover
     c_max: float = 3.0  # [I] cap, so that concentration can reorder close candidates but not override the antigen match
-    rate: float = 0.05  # [I] Farmer's c: concentration change per unit of idiotypic stimulation per step
+    rate: float = 0.01  # [I, tuned] Farmer's c: concentration change per unit of idiotypic term per step
     k2: float = 0.05  # [I] Farmer's k2 death balanced by a source at c0: relaxation to c0 per step (20 steps, ~4 s)
+    # Evidence from an unchanged antigen (the stall rule, graded); off by the tuning (docs/runtime.md).
+    stall_evidence: bool = False  # [I, tuned] the acting antibody's idiotope for the present antigen is at least tau / evidence_s
+    evidence_s: float = STALL_S  # [I] tau (s) without an antigen change or a reward that counts as a failure: the stall period
     # Replacement (section 4.2 rules, reused in the short-term phase).
     replace_below: float = float(REPLACE_BELOW)  # [C for the GA phase] an antibody whose L on an antigen falls below fails
     stall_s: float = STALL_S  # [C for the GA phase] the acting antibody fails when the antigen is unchanged this long
-    evidence_s: float = STALL_S  # [I] an antigen unchanged and unrewarded this long under one antibody counts as
-    #                              much against it as a failure (idiotope 1): the stall rule graded, on its timescale
     inherit_l: bool = True  # [I] the runtime L starts at the seed's L (False: at 0, like a new GA behaviour)
     # The non-immune mimic (Whitbrook et al. 2010, "Mimicking ..."): RL only plus a random alternative when stalled.
     mimic_p: float = 0.5  # [C abstract] probability of taking the next-ranked antibody while stalled
@@ -56,17 +58,14 @@ class NetworkConfig:
                 lo, hi = BOUNDS[f.name]
                 if not lo <= value <= hi:
                     raise UserError(f"{where}: {f.name} = {value:g} is outside [{lo:g}, {hi:g}]")
-        span = self.c_max / self.c0
         rules = (
             (self.p_min < self.p_max, "need p_min < p_max"),
             (self.p_min <= self.p_init_lo <= self.p_init_hi <= self.p_max,
              "need p_min <= p_init_lo <= p_init_hi <= p_max"),
             (self.p_min <= self.p_prior <= self.p_max and self.p_min <= self.p_kin <= self.p_max,
              "need p_prior and p_kin within [p_min, p_max]"),
+            # c is clipped to [c_min, c_max] after every step, so it never turns negative or grows without bound
             (0 < self.c_min <= self.c0 <= self.c_max, "need 0 < c_min <= c0 <= c_max"),
-            # |D| <= max(1, k1) * c_max / c0, so one step changes c by less than c itself: never negative, no blow-up
-            (self.rate * max(1.0, self.k1) * span < 1.0,
-             f"need rate * max(1, k1) * c_max / c0 < 1 for a stable update (it is {self.rate * max(1.0, self.k1) * span:g})"),
         )
         for ok, message in rules:
             if not ok:

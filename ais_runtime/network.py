@@ -6,8 +6,8 @@ prior (p_kin for the kin antigen, p_prior otherwise) that reinforcement raises o
 antibody acts on that antigen. The idiotope is derived from P: I = max(P0 - P, 0) / (p_max - p_min),
 the match an antibody has lost since the seeds, antigen by antigen (0 while it holds or beats its seeded
 P, 1 at most). The antibody acting on an antigen that has neither changed nor rewarded it for tau
-seconds carries at least tau / evidence_s there: the seed paper's stall rule, graded. One control step,
-for the present antigen a:
+seconds carries at least tau / evidence_s there with stall_evidence on (off by default): the seed
+paper's stall rule, graded. One control step, for the present antigen a:
 
     learn     the previous winner w, used on antigen a', gets the Table 4 score r:
               L[w, a'] += r,  P[w, a'] = clip(P[w, a'] + eta * r / MAX_SCORE, p_min, p_max);
@@ -226,7 +226,7 @@ class Network:
         if self._b:
             v = int((beta * c).argmax())
             idio = np.maximum(self.P0[v] - self.P[v], 0.0) / self._span
-            if v == self._winner and a == self._winner_antigen:
+            if cfg.stall_evidence and v == self._winner and a == self._winner_antigen:
                 idio[a] = max(idio[a], self.stall_share(t))
             rho = self.P @ idio  # recognition of v's idiotope
             rho[v] = 0.0

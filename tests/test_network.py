@@ -68,25 +68,27 @@ def first_switch(net: Network, antigen: int, reward: int, limit: int = 200) -> i
     return None
 
 
-# -- where the network chooses otherwise than RL only --------------------------------------------
+# -- where the network chooses otherwise than RL only, and where it must not ------------------------
 
 
 def test_with_equal_concentrations_the_idiotypic_round_chooses_otherwise_than_rl_only():
-    """A close runner-up that covers the provisional winner's weaknesses (it has proved itself on an
-    antigen where the winner is at its prior) is stimulated past it; RL only keeps the winner."""
-    a = int(Antigen.NEAR_RIGHT)
+    """A leader that has lost some of its seeded match is exposed: the repertoire that matches where it
+    fails suppresses it below a close runner-up, which RL only would not take yet; between two equal
+    runners-up, the one that also covers the leader's loss on another antigen wins (the whole row)."""
+    a, kin = int(Antigen.NEAR_RIGHT), KIN[int(Antigen.NEAR_RIGHT)]
     v, r1, r2 = a * POOL, a * POOL + 1, a * POOL + 2
     picks = {}
     for name, kw in {"rl": {"idiotypic": False, "frozen": True}, "frozen": {"frozen": True}}.items():
         for profile in (False, True):
             net = net_of(**kw)
-            net.P[[v, r1, r2], a] = 0.9, 0.85, 0.85
+            net.P[[v, r1, r2], a] = 0.88, 0.85, 0.85  # v has lost 0.12 of its seeded 1.0
             if profile:
-                net.P[r2, int(Antigen.MARKER_UNSEEN)] = 0.9  # r2 is good where v is weak
+                net.P[v, kin] = 0.2  # v has lost 0.2 on its kin antigen as well ...
+                net.P[r2, kin] = 0.6  # ... where r2 has proved itself
             picks[name, profile] = net.decide(a)
             assert np.all(net.c == net.cfg.c0)  # equal concentrations throughout
     assert picks["rl", False] == picks["rl", True] == v
-    assert picks["frozen", False] == r1  # the runner-up: v is suppressed by the repertoire covering it
+    assert picks["frozen", False] == r1  # the runner-up (the lower index of two equal ones)
     assert picks["frozen", True] == r2  # the whole profile decides between equal matches
 
 
@@ -95,14 +97,16 @@ def test_strength_is_the_exposure_of_the_provisional_winner_as_written_in_the_do
     rng = np.random.default_rng(5)
     for _ in random_run(net, rng, 300):
         pass
-    cfg, a = net.cfg, 3
-    P, c = net.P.copy(), net.c.copy()
+    cfg, P, c = net.cfg, net.P.copy(), net.c.copy()
+    exposed = [a for a in range(N_ANTIGENS) if (net.P0 - P)[int(np.argmax(P[:, a] * c))].max() > 0]
+    assert exposed  # random penalties have left a provisional winner something to expose
+    a = exposed[0]
     beta = P[:, a]
     v = int(np.argmax(beta * c))
-    idio = [(cfg.p_max - P[v, j]) / (cfg.p_max - cfg.p_min) for j in range(N_ANTIGENS)]
-    rho = [sum(P[k, j] * idio[j] for j in range(N_ANTIGENS)) / N_ANTIGENS for k in range(net.n)]
+    idio = [max(net.P0[v, j] - P[v, j], 0.0) / (cfg.p_max - cfg.p_min) for j in range(N_ANTIGENS)]
+    rho = [sum(P[k, j] * idio[j] for j in range(N_ANTIGENS)) for k in range(net.n)]
     expected = [beta[k] + cfg.b_idio * c[v] / cfg.c0 * rho[k] for k in range(net.n)]
-    expected[v] = beta[v] - cfg.b_idio * cfg.k1 * sum(c[k] / cfg.c0 * rho[k] for k in range(net.n) if k != v) / (net.n - 1)
+    expected[v] = beta[v] - cfg.b_idio * cfg.k1 * sum(c[k] / cfg.c0 * rho[k] for k in range(net.n) if k != v)
     net.decide(a)
     assert net.provisional == v
     assert net.S == pytest.approx(expected)
@@ -111,27 +115,76 @@ def test_strength_is_the_exposure_of_the_provisional_winner_as_written_in_the_do
     assert net.activation == pytest.approx(net.S * net.c)
 
 
+@pytest.mark.parametrize("kw", [{}, {"frozen": True}])
+def test_without_evidence_of_failure_the_network_chooses_as_rl_only(kw):
+    """No penalties: no antibody falls below its seeded P, none has an idiotope to expose, so the full
+    network (and S2) choose as RL only at every step and the concentrations stay at c0."""
+    rng = np.random.default_rng(21)
+    net, rl = net_of(**kw), rl_only()
+    for i in range(3000):
+        antigen = int(rng.integers(N_ANTIGENS)) if rng.random() < 0.3 else 0
+        reward = None if i == 0 else int(rng.choice([0, STEP, MAX_SCORE]))
+        assert net.step(antigen, i * IR_PERIOD_S, reward) == rl.step(antigen, i * IR_PERIOD_S, reward)
+        assert np.all(net.c == net.cfg.c0) and not net.idiotope.any()
+    assert net.switches == rl.switches
+
+
+@pytest.mark.parametrize("kw", [{}, {"frozen": True}, {"config": config_from_dict({"stall_evidence": True})}])
+@pytest.mark.parametrize("pattern", [(STEP,), (STEP, STEP, -STEP), (MAX_SCORE, -STEP)])
+def test_a_leader_that_keeps_being_rewarded_is_not_abandoned(kw, pattern):
+    """Rewarded on every step, or more often than penalised: the same antibody acts for 2000 steps on
+    each of two alternating antigens (their changes keep the 60 s stall rule from firing)."""
+    net = net_of(**kw)
+    a, b = int(Antigen.MARKER_SEEN), int(Antigen.NEAR_LEFT)
+    first = {a: net.step(a, 0.0, None), b: net.step(b, IR_PERIOD_S, pattern[0])}
+    for i in range(2, 2000):
+        antigen = (a, b)[i % 2]
+        assert net.step(antigen, i * IR_PERIOD_S, pattern[(i // 2) % len(pattern)]) == first[antigen], i
+    assert net.switches == 0 and net.failures == 0
+
+
 def test_a_repeatedly_penalised_dominant_antibody_is_abandoned_sooner_than_by_rl_only():
     antigen = int(Antigen.MARKER_SEEN)
     rl = first_switch(rl_only(), antigen, -STEP)
     p0 = initial_paratopes(np.array([LS], float), NetworkConfig())[0]
     assert rl == math.floor((p0[0] - p0[1]) / (NetworkConfig().eta * STEP / MAX_SCORE)) + 1  # P crosses the runner-up
     for kw in ({}, {"frozen": True}):
-        penalised = first_switch(net_of(**kw), antigen, -STEP)
-        neutral = first_switch(net_of(**kw), antigen, 0)
-        assert penalised < rl
-        assert neutral is None or neutral > penalised  # the penalties hasten it, not exposure alone
+        assert first_switch(net_of(**kw), antigen, -STEP) < rl
+        assert first_switch(net_of(**kw), antigen, 0) is None  # no penalty, no exposure, no switch
     assert first_switch(rl_only(), antigen, 0) is None
 
 
-def test_concentrations_make_the_full_network_differ_from_frozen_under_sustained_exposure():
-    """The exposed antibody is suppressed step after step: with evolving concentrations a leader that
-    is neither rewarded nor penalised gives way in time; with frozen concentrations it never does."""
+def test_an_unchanged_unrewarded_antigen_is_evidence_only_with_stall_evidence_on():
+    """With stall_evidence, the stall clock makes a leader that neither changes the antigen nor earns a
+    reward recognisable, and it gives way before the 60 s rule, without failing (its P is untouched);
+    without it (the default) the network keeps it as RL only does, until the stall rule fails it."""
     antigen = int(Antigen.MARKER_UNSEEN)
-    assert first_switch(net_of(frozen=True), antigen, 0) is None
-    full = net_of()
-    assert first_switch(full, antigen, 0) is not None
+    stall_steps = math.ceil(NetworkConfig().stall_s / IR_PERIOD_S - 1e-9)
+    assert first_switch(rl_only(), antigen, 0, limit=400) == stall_steps
+    assert first_switch(net_of(), antigen, 0, limit=400) == stall_steps
+    on = net_of(config=config_from_dict({"stall_evidence": True}))
+    n = first_switch(on, antigen, 0, limit=400)
+    assert n is not None and n < stall_steps and on.failures == 0
+    assert np.array_equal(on.P, on.P0)
+
+
+def test_concentrations_make_the_full_network_differ_from_frozen_under_sustained_exposure():
+    """A leader one penalty down keeps its place in S2 (equal concentrations) as long as nothing else
+    happens; with evolving concentrations its exposure drains it step after step and its recognisers
+    grow, until a runner-up takes over."""
+    antigen = int(Antigen.MARKER_UNSEEN)
     v = antigen * POOL
+
+    def after_one_penalty(**kw):
+        net = net_of(**kw)
+        assert net.step(antigen, 0.0, None) == v
+        net.step(antigen, IR_PERIOD_S, -STEP)
+        return net, [net.step(antigen, (2 + i) * IR_PERIOD_S, 0) for i in range(250)]  # under the 60 s rule
+
+    frozen, picks = after_one_penalty(frozen=True)
+    assert set(picks) == {v} and np.all(frozen.c == frozen.cfg.c0)
+    full, picks = after_one_penalty()
+    assert set(picks) != {v}
     assert full.c[v] < full.cfg.c0 < full.c[v + 1]  # the leader drained, its recogniser stimulated
 
 
@@ -225,7 +278,8 @@ def test_mimic_draws_its_coin_from_its_own_stream():
     {},
     {"rate": 0.3, "b_idio": 4.0, "k2": 0.0},  # violent growth: only the cap holds c
     {"rate": 0.1, "k1": 3.0, "k2": 1.0, "c0": 0.5, "c_max": 1.5},  # violent suppression and relaxation
-    {"eta": 10.0, "k1": 10.0, "b_idio": 10.0, "rate": 0.033, "inherit_l": False},  # every bound at its largest
+    {"eta": 10.0, "k1": 10.0, "b_idio": 10.0, "rate": 1.0, "c_max": 1e6, "inherit_l": False,
+     "stall_evidence": True, "evidence_s": 1e-3},  # every bound at its largest
 ])
 def test_state_stays_within_bounds_and_finite(overrides):
     cfg = config_from_dict(overrides)
@@ -261,7 +315,11 @@ def test_paratope_and_idiotope_matrices():
     cfg = net.cfg
     P, I = net.paratope, net.idiotope
     assert P.shape == I.shape == (N_ANTIGENS * POOL, N_ANTIGENS)
-    assert np.allclose(I, (cfg.p_max - P) / (cfg.p_max - cfg.p_min))
+    assert not I.any()  # nothing lost yet
+    net.P[3, 1] -= 0.25
+    net.P[7, 4] += 0.1  # a gain is no disallowance
+    assert np.allclose(net.idiotope, np.maximum(net.P0 - net.P, 0) / (cfg.p_max - cfg.p_min))
+    assert net.idiotope[3, 1] == pytest.approx(0.25) and net.idiotope.sum() == pytest.approx(0.25)
     for i in range(net.n):
         home = i // POOL
         assert P[i, home] == pytest.approx(cfg.p_init_lo + (cfg.p_init_hi - cfg.p_init_lo) * (1 - (i % POOL) / 4))
@@ -351,8 +409,8 @@ def test_every_default_is_within_its_bounds_and_every_number_has_bounds():
     ("c0 = 4.0\n", "need 0 < c_min <= c0 <= c_max"),
     ("p_prior = 1.5\n", "p_prior = 1.5 is outside [0, 1]"),
     ("p_init_lo = 0.9\np_init_hi = 0.6\n", "need p_min <= p_init_lo <= p_init_hi <= p_max"),
-    ("rate = 0.5\n", "for a stable update"),
-    ("k1 = 8.0\nrate = 0.05\n", "for a stable update"),
+    ("stall_evidence = 1\n", "stall_evidence = 1 is not true or false"),
+    ("evidence_s = 0\n", "evidence_s = 0 is outside"),
     ("eta = nan\n", "eta = nan is not a finite number"),
     ("rate = \n", "not valid TOML"),
     ("[network]\nrate = 0.3\n", "unknown key(s) network"),
