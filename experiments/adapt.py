@@ -220,6 +220,7 @@ def write_report(out: Path, results: dict[str, dict], situations: Sequence[Situa
                   f"t-test / Mann-Whitney U, two-tailed; bold: significant at {SIG:.0f} % (the paper's level).\n")
         md.append(markdown_table(["pair", "completion", *MEASURES], trows))
         md.append("")
+    md += targeting(by, situations)
     md += claims(by, situations)
     write_csv(out / "adapt-summary.csv", ["situation", "controller", *SUMMARY], summary_rows)
     write_csv(out / "adapt-tests.csv", ["situation", "controller", "against", "completed",
@@ -239,6 +240,36 @@ def _fails(runs: list[dict]) -> float | None:
 
 def _fmt(x: float | None, digits: int = 1) -> str:
     return "-" if x is None else f"{x:.{digits}f}"
+
+
+def targeting(by: dict[str, dict[str, list[dict]]], situations: Sequence[Situation]) -> list[str]:
+    """Whether the full network intervenes where RL only fails: per situation, the episodes (same seeds,
+    paired by index) whose choices differ from RL only's and the network's switches per run, split by
+    whether RL only completed that episode."""
+    rows, pooled = [], {True: [0, 0, 0.0], False: [0, 0, 0.0]}
+    for s in situations:
+        runs = by.get(s.name, {})
+        if "none" not in runs or "idiotypic-off" not in runs:
+            continue
+        row = [s.name]
+        for ok in (False, True):
+            pairs = [(f, r) for f, r in zip(runs["none"], runs["idiotypic-off"]) if r["completed"] == ok]
+            differ = sum(f.get("digest") != r.get("digest") for f, r in pairs)
+            sw = sum(f.get("switches") or 0 for f, _ in pairs)
+            for i, x in enumerate((len(pairs), differ, sw)):
+                pooled[ok][i] += x
+            row += [f"{differ}/{len(pairs)}", sw / len(pairs) if pairs else None]
+        rows.append(row)
+    if not rows:
+        return []
+    rows.append(["all", *(x for ok in (False, True) for x in (f"{pooled[ok][1]}/{pooled[ok][0]}",
+                                                               pooled[ok][2] / pooled[ok][0] if pooled[ok][0] else None))])
+    return ["## Where the full network chooses otherwise than RL only\n",
+            "Episodes are paired by index (the same simulator seed); split by whether RL only completed the episode. "
+            "differ: episodes whose sequence of chosen antibodies is not RL only's; switches: the full network's "
+            "antibody switches per run.\n",
+            markdown_table(["situation", "RL only failed: differ", "switches", "RL only completed: differ", "switches"], rows),
+            ""]
 
 
 def claims(by: dict[str, dict[str, list[dict]]], situations: Sequence[Situation]) -> list[str]:

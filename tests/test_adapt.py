@@ -77,6 +77,8 @@ def test_report_tables_tests_and_claims_from_known_results(tmp_path):
     assert "**The mimic comes closer than RL only** (Mimicking 2010): **holds**" in md
     assert "**... but cannot match the network all round**: **" in md
     assert "holds in 1 of 2 situations**; best elsewhere: sabotage-world1: hand" in md
+    # RL only fails episodes 1 and 3; the network's choices differ in episodes 1, 2 and 3
+    assert "| sabotage-world1 | 2/2 | 3.0 | 1/2 | 3.0 |" in md and "| all | 4/4 | 3.0 | 2/4 | 3.0 |" in md
     tests = list(csv.DictReader((tmp_path / "adapt-tests.csv").open()))
     pair = next(r for r in tests if r["situation"] == "trap-world1-seeds" and r["against"] == "idiotypic-off"
                 and r["controller"] == "none")
