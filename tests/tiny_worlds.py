@@ -27,7 +27,7 @@ to = [0.9, 0.3]
 """
 
 
-def reachable(name: str = "sealed") -> str:
-    """The same room with the finish line inside it (short runs), named `name`."""
-    return (SEALED.replace("[0.9, 0.0]", "[0.4, 0.0]").replace("[0.9, 0.3]", "[0.4, 0.3]")
+def reachable(name: str = "sealed", finish_x: float = 0.4) -> str:
+    """The same room with the finish line inside it at x = finish_x (short runs), named `name`."""
+    return (SEALED.replace("[0.9, 0.0]", f"[{finish_x}, 0.0]").replace("[0.9, 0.3]", f"[{finish_x}, 0.3]")
             .replace('name = "sealed"', f'name = "{name}"'))
