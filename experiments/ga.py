@@ -15,7 +15,7 @@ import tempfile
 from pathlib import Path
 
 from experiments.episodes import HAND, episode_spec
-from experiments.runner import Unit, derived_seed
+from experiments.units import Unit, derived_seed
 
 GA_WORKERS_PER_RUN = 1  # our choice: runs are parallel, not evaluations (no idle cores at generation ends)
 HAND_COST = 0.02  # relative cost of one hand-controller episode against one robot-generation of a GA run

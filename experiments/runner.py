@@ -17,12 +17,12 @@ import signal
 import sys
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from dataclasses import dataclass
 from pathlib import Path
 from zlib import crc32
 
-import numpy as np
-
+from experiments.episodes import run_unit as run_episode
+from experiments.ga import run_unit as run_ga
+from experiments.units import Unit, derived_seed  # noqa: F401  (derived_seed: still imported from here by ais.py)
 from ga.evaluate import SCHEDULER_TIMEOUT_S
 from seeds import __version__
 from seeds.errors import UserError
@@ -34,29 +34,14 @@ START_METHOD = "spawn"  # pool workers are children of the experiment, so they d
 RESULT_FORMAT = "seedtool.experiment-result"
 
 
-@dataclass(frozen=True)
-class Unit:
-    key: str  # a relative path without suffix, unique in the experiment: "ga/world1/5x5/r03"
-    spec: dict  # plain data; spec["kind"] picks the function that runs it
-    cost: float = 1.0  # a rough relative duration: the costliest are submitted first
-
-
-def derived_seed(seed: int, *labels: str | int) -> int:
-    """A 32-bit seed for one unit: `SeedSequence(seed, spawn_key=labels)`, strings by CRC-32, so
-    every unit gets a distinct, stable seed that depends only on the user's --seed and its labels."""
-    key = tuple(crc32(x.encode()) if isinstance(x, str) else int(x) for x in labels)
-    return int(np.random.SeedSequence(int(seed), spawn_key=key).generate_state(1)[0])
+KINDS = {"ga": run_ga, "episode": run_episode}  # spec["kind"] -> the function that runs it
 
 
 def execute(spec: dict) -> dict:
     """Run one unit (in whatever process or machine it lands on)."""
-    kind = spec["kind"]
-    if kind == "ga":
-        from experiments.ga import run_unit
-    elif kind == "episode":
-        from experiments.episodes import run_unit
-    else:
-        raise ValueError(f"unknown unit kind {kind!r}")
+    run_unit = KINDS.get(spec["kind"])
+    if run_unit is None:
+        raise ValueError(f"unknown unit kind {spec['kind']!r}")
     return run_unit(spec)
 
 

@@ -7,7 +7,7 @@ import pytest
 from scipy import stats
 
 from experiments import paper
-from experiments.runner import derived_seed
+from experiments.units import derived_seed
 from experiments.stats import confidence, proportion_confidence
 
 
