@@ -6,7 +6,10 @@ For each antigen j of a child, in this order:
    types -> one parent's whole behaviour (50/50); same type -> averaging, a random parent per
    attribute, or a set pattern of equal shares, each with probability 1/3;
 3. then each numeric attribute except D mutates with probability EPSILON by a factor
-   1 +- U(MUTATION_MIN, MUTATION_MAX), rounded and clipped into Table 2's limits.
+   1 +- U(MUTATION_MIN, MUTATION_MAX); a value beyond Table 2's limits ("must remain within the
+   prescribed limits", section 4.3) is reflected back into them (`bounds="reflect"`, the default:
+   800 x 1.3 = 1040 becomes 560), or clipped onto the limit (`bounds="clip"`, seedtool 0.1.0, which
+   piles mutated speeds on 50, 500 and 800: docs/ga.md), then rounded.
 """
 
 from __future__ import annotations
@@ -17,11 +20,13 @@ from dataclasses import replace
 import numpy as np
 
 from ga.population import Genome
-from seeds.behaviours import Behaviour, clip_to_limits, random_behaviour, used
+from seeds.behaviours import LIMITS, Behaviour, clip_to_limits, random_behaviour, used
 
 EPSILON = 0.05  # section 5.1: "A mutation rate epsilon of 5% is used throughout"
 MUTATION_MIN = 0.2  # section 4.3: values "may be increased or decreased by between 20% and 50%"
 MUTATION_MAX = 0.5
+BOUNDS = ("reflect", "clip")
+DEFAULT_BOUNDS = "reflect"  # our choice: clipping concentrates mutated values on the limits (docs/ga.md)
 
 
 def roulette(weights: np.ndarray, rng: np.random.Generator) -> int:
@@ -84,28 +89,39 @@ def crossover(a: Behaviour | None, b: Behaviour | None, rng: np.random.Generator
     return SAME_TYPE_METHODS[int(rng.integers(len(SAME_TYPE_METHODS)))](a, b, rng)
 
 
-def mutate(b: Behaviour, rng: np.random.Generator, epsilon: float = EPSILON) -> Behaviour:
+def reflect(value: float, lo: float, hi: float) -> float:
+    """value mirrored at the limits until it lies in [lo, hi] (lo when lo == hi)."""
+    if hi <= lo:
+        return lo
+    period = 2.0 * (hi - lo)
+    u = (value - lo) % period
+    return lo + (u if u <= hi - lo else period - u)
+
+
+def mutate(b: Behaviour, rng: np.random.Generator, epsilon: float = EPSILON, bounds: str = DEFAULT_BOUNDS) -> Behaviour:
     changes = {}
+    limits = LIMITS[b.T]
     for name in used(b.T):
         if name != "D" and rng.random() < epsilon:
             sign = 1.0 if rng.random() < 0.5 else -1.0
-            changes[name] = getattr(b, name) * (1.0 + sign * rng.uniform(MUTATION_MIN, MUTATION_MAX))
+            value = getattr(b, name) * (1.0 + sign * rng.uniform(MUTATION_MIN, MUTATION_MAX))
+            changes[name] = reflect(value, *limits[name]) if bounds == "reflect" else value
     return clip_to_limits(replace(b, **changes)) if changes else b
 
 
 def child_behaviour(a: Behaviour | None, b: Behaviour | None, rng: np.random.Generator,
-                    epsilon: float = EPSILON) -> Behaviour | None:
+                    epsilon: float = EPSILON, bounds: str = DEFAULT_BOUNDS) -> Behaviour | None:
     if rng.random() < epsilon:
         return random_behaviour(rng)
     child = crossover(a, b, rng)
-    return None if child is None else mutate(child, rng, epsilon)
+    return None if child is None else mutate(child, rng, epsilon, bounds)
 
 
 def breed(genomes: Sequence[Genome], mu: Sequence[float], rng: np.random.Generator,
-          epsilon: float = EPSILON) -> list[Genome]:
+          epsilon: float = EPSILON, bounds: str = DEFAULT_BOUNDS) -> list[Genome]:
     """x children of one population (x = len(genomes)); their L all start at 0."""
     children = []
     for _ in range(len(genomes)):
         i, k = pick_parents(mu, rng)
-        children.append(tuple(child_behaviour(a, b, rng, epsilon) for a, b in zip(genomes[i], genomes[k])))
+        children.append(tuple(child_behaviour(a, b, rng, epsilon, bounds) for a, b in zip(genomes[i], genomes[k])))
     return children

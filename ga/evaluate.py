@@ -1,8 +1,12 @@
-"""Evaluation: each robot runs the course once in a simulator; robots are evaluated in parallel.
+"""Evaluation: each robot runs the course in a simulator; robots are evaluated in parallel.
 
-A task is small plain data (the robot's behaviours as dicts and its seed key); a result is the
-supervisor's t_i and c_i plus the robot's behaviours and L after the run. The seeds of an evaluation
-come from `numpy.random.SeedSequence` keyed by (run seed, generation, population, robot), so results
+A task is small plain data (the robot's behaviours as dicts, its seed key and how to evaluate it); a
+result is the supervisor's t_i and c_i plus the robot's behaviours and L after the run. An evaluation
+is `repeats` episodes run one after the other, the robot keeping its behaviours and L from one to
+the next (the paper: 1); t and c are their means. The seeds of episode r come from
+`numpy.random.SeedSequence` keyed by (run seed, generation, population, robot[, r]) (r = 0 keeps the
+key of a single episode), or with common random numbers by (run seed, generation, CRN, r): every
+robot of a generation then meets the same sensor noise and draws the same random numbers. Results
 never depend on how many workers there are or which one ran what. Every worker process builds ONE
 SimRobot in its initializer and resets it for each evaluation. With a Dask scheduler the tasks go to
 the cluster instead: each Dask worker keeps one SimRobot per world, built from the world's TOML text
@@ -23,48 +27,75 @@ from ga.controller import GAController
 from ga.population import Genome, genome_from_plain, genome_to_plain
 from seeds.errors import UserError
 from seeds.loop import run
+from sim.supervisor import DEFAULT_COLLISION_RULE, check_collision_rule
 
 SCHEDULER_TIMEOUT_S = 30  # how long to keep trying to reach a Dask scheduler before giving up
 START_METHOD = "forkserver"  # pybullet is not fork-safe once a client exists; forkserver forks a clean server
+
+
+CRN = 2**32 - 1  # the spawn-key slot of common random numbers (no population has this index)
 
 
 @dataclass(frozen=True)
 class Task:
     key: tuple[int, int, int, int]  # (run seed, generation, population, robot)
     genome: list  # genome_to_plain(...)
+    collision_rule: str = DEFAULT_COLLISION_RULE  # sim/supervisor.py
+    repeats: int = 1  # episodes per evaluation
+    crn: bool = False  # common random numbers within the generation
 
     def plain(self) -> dict:
-        return {"key": list(self.key), "genome": self.genome}
+        return {"key": list(self.key), "genome": self.genome, "collision_rule": self.collision_rule,
+                "repeats": self.repeats, "crn": self.crn}
 
 
 @dataclass(frozen=True)
 class Result:
-    t: float  # t_i: the supervisor's time with its limit and penalties (section 4.2)
-    c: int  # c_i: collisions
+    t: float  # t_i: the supervisor's time with its limit and penalties (section 4.2), mean over the episodes
+    c: float  # c_i: collisions (the run's rule), mean over the episodes
     genome: Genome  # the robot's behaviours after its run (some may have been replaced)
     L: tuple[int, ...]
     time_s: float  # simulated seconds the run took
 
 
 def evaluation_seeds(key: Sequence[int]) -> tuple[int, np.random.Generator]:
-    """The simulator's seed and the controller's generator for one evaluation."""
+    """The simulator's seed and the controller's generator for one episode."""
     run_seed, *rest = key
     sim_ss, ctrl_ss = np.random.SeedSequence(int(run_seed), spawn_key=tuple(int(k) for k in rest)).spawn(2)
     return int(sim_ss.generate_state(1)[0]), np.random.default_rng(ctrl_ss)
 
 
-def evaluate(robot, task: dict) -> dict:
-    """Run one robot through the course; the plain result (see Result)."""
-    sim_seed, rng = evaluation_seeds(task["key"])
-    controller = GAController(genome_from_plain(task["genome"]), rng)
+def episode_key(key: Sequence[int], r: int, crn: bool = False) -> tuple[int, ...]:
+    """The seed key of episode r of the evaluation with task key (run seed, generation, population, robot)."""
+    base = (key[0], key[1], CRN) if crn else tuple(key)
+    return (*base, r) if r or crn else base
+
+
+def episode(robot, genome, L, key: Sequence[int], collision_rule: str):
+    """One episode of a GA robot from behaviours and L; (Status, the controller after the run)."""
+    sim_seed, rng = evaluation_seeds(key)
+    controller = GAController(genome, rng, L)
     robot.reset(sim_seed)
-    status = run(robot, controller)
-    return {"t": float(status.t_i), "c": int(status.collisions), "genome": genome_to_plain(controller.behaviours),
-            "L": list(controller.L), "time_s": float(status.time_s)}
+    robot.supervisor.collision_rule = check_collision_rule(collision_rule)
+    return run(robot, controller), controller
+
+
+def evaluate(robot, task: dict) -> dict:
+    """Run one robot through the course `repeats` times; the plain result (see Result)."""
+    genome, L = genome_from_plain(task["genome"]), None
+    t = c = time_s = 0.0
+    repeats = int(task.get("repeats", 1))
+    for r in range(repeats):
+        status, controller = episode(robot, genome, L, episode_key(task["key"], r, task.get("crn", False)),
+                                     task.get("collision_rule", DEFAULT_COLLISION_RULE))
+        genome, L = controller.behaviours, controller.L
+        t, c, time_s = t + status.t_i, c + status.collisions, time_s + status.time_s
+    return {"t": float(t / repeats), "c": c / repeats if repeats > 1 else int(c), "genome": genome_to_plain(genome),
+            "L": list(L), "time_s": float(time_s)}
 
 
 def result_from_plain(d: dict) -> Result:
-    return Result(float(d["t"]), int(d["c"]), genome_from_plain(d["genome"]), tuple(int(x) for x in d["L"]),
+    return Result(float(d["t"]), d["c"], genome_from_plain(d["genome"]), tuple(int(x) for x in d["L"]),
                   float(d["time_s"]))
 
 

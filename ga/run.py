@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ga.breeding import breed
+from ga.breeding import BOUNDS, DEFAULT_BOUNDS, breed
 from ga.evaluate import Evaluator, Result, Task
 from ga.population import (
     FINAL_FIVE, TABLE_3, Criteria, Genome, closest_criterion, criterion_met, empty_genome, fittest,
@@ -41,6 +41,7 @@ from seeds.behaviours import random_behaviour
 from seeds.errors import UserError
 from seeds.files import write_atomic
 from seeds.metrics import SIGMA_S, SIGMA_T, diversity, quality
+from sim.supervisor import DEFAULT_COLLISION_RULE, check_collision_rule
 
 MANIFEST = "manifest.json"
 EVENTS = "events.jsonl"
@@ -60,10 +61,31 @@ class RunConfig:
     seed: int
     generations: int | None  # the user's cap on evaluated generations (None: Table 3 alone)
     criteria: str  # the column of Table 3
+    collision_rule: str = DEFAULT_COLLISION_RULE  # what counts as a collision (sim/supervisor.py)
+    eval_repeats: int = 1  # episodes per evaluation, t_i and c_i their means (the paper: 1)
+    crn: bool = False  # common random numbers: every robot of a generation gets the same episode seeds
+    mutation: str = DEFAULT_BOUNDS  # how a mutation out of Table 2's limits comes back (ga/breeding.py)
 
     @property
     def criteria_table(self) -> Criteria:
         return TABLE_3[self.criteria]
+
+    @classmethod
+    def from_plain(cls, d: dict) -> RunConfig:
+        """A config from a manifest or checkpoint; keys a seedtool 0.1.0 run lacks take 0.1.0's behaviour."""
+        config = cls(**(LEGACY_CONFIG | d))
+        parse_scheme(config.scheme)
+        if config.criteria not in TABLE_3:
+            raise ValueError(f"unknown criteria {config.criteria!r}")
+        check_collision_rule(config.collision_rule)
+        if config.mutation not in BOUNDS:
+            raise ValueError(f"unknown mutation bounds {config.mutation!r}")
+        if isinstance(config.eval_repeats, bool) or not isinstance(config.eval_repeats, int) or config.eval_repeats < 1:
+            raise ValueError(f"eval_repeats {config.eval_repeats!r} is not a positive integer")
+        return config
+
+
+LEGACY_CONFIG = {"collision_rule": "onset", "eval_repeats": 1, "crn": False, "mutation": "clip"}  # seedtool 0.1.0
 
 
 @dataclass
@@ -74,7 +96,7 @@ class Generation:
     genomes: list[list[Genome]]
     L: list[list[tuple[int, ...]]]
     t: list[list[float]]
-    c: list[list[int]]
+    c: list[list[float]]  # collisions (means when an evaluation has several episodes)
 
     def mu(self, p: int) -> np.ndarray:
         return relative_fitness(self.t[p], self.c[p])
@@ -99,7 +121,7 @@ class Generation:
     def from_plain(cls, d: dict) -> Generation:
         return cls(int(d["n"]), [[genome_from_plain(g) for g in pop] for pop in d["genomes"]],
                    [[tuple(int(v) for v in x) for x in pop] for pop in d["L"]],
-                   [[float(v) for v in pop] for pop in d["t"]], [[int(v) for v in pop] for pop in d["c"]])
+                   [[float(v) for v in pop] for pop in d["t"]], [[float(v) for v in pop] for pop in d["c"]])
 
 
 def statistics(gen: Generation, crit: Criteria, f_prev: float | None) -> dict:
@@ -108,7 +130,7 @@ def statistics(gen: Generation, crit: Criteria, f_prev: float | None) -> dict:
     for p in range(len(gen.t)):
         t, c, mu = np.array(gen.t[p]), np.array(gen.c[p], dtype=float), gen.mu(p)
         best = fittest(mu, 1)[0]
-        pops.append({"best_t": float(t[best]), "best_c": int(c[best]), "best_mu": float(mu[best]),
+        pops.append({"best_t": float(t[best]), "best_c": float(c[best]), "best_mu": float(mu[best]),
                      "mean_t": float(t.mean()), "mean_c": float(c.mean()), "mean_mu": float(mu.mean())})
     t_n, c_n = gen.means()
     closest, note = closest_criterion(crit, gen.n, t_n, c_n, f_prev)
@@ -149,17 +171,14 @@ def read_manifest(run_dir: Path) -> dict:
         raise UserError(f"{run_dir}: not a run directory (no {MANIFEST})")
     try:
         manifest = json.loads(path.read_text())
-        config = RunConfig(**manifest["config"])
-        parse_scheme(config.scheme)
-        if config.criteria not in TABLE_3:
-            raise ValueError(f"unknown criteria {config.criteria!r}")
-    except (OSError, ValueError, KeyError, TypeError) as err:
+        RunConfig.from_plain(manifest["config"])
+    except (OSError, ValueError, KeyError, TypeError, UserError) as err:
         raise UserError(f"{path}: damaged manifest ({err})") from None
     return manifest
 
 
 def config_of(manifest: dict) -> RunConfig:
-    return RunConfig(**manifest["config"])
+    return RunConfig.from_plain(manifest["config"])
 
 
 def write_manifest(run_dir: Path, manifest: dict) -> None:
@@ -184,7 +203,7 @@ def load_checkpoint(run_dir: Path, config: RunConfig) -> tuple[Generation, dict,
         body = {k: doc[k] for k in ("config", "generation", "rng", "history")}
         if doc.get("digest") != _digest(body):
             raise ValueError("its digest does not match its content")
-        if RunConfig(**body["config"]) != config:
+        if RunConfig.from_plain(body["config"]) != config:
             raise ValueError(f"it belongs to another run configuration than {MANIFEST}")
         gen = Generation.from_plain(body["generation"])
         scheme = parse_scheme(config.scheme)
@@ -404,8 +423,10 @@ def evolve(run_dir: Path, workers: int, *, resume: bool = False, command: str = 
                     n, genomes = 0, [[empty_genome() for _ in range(scheme.size)] for _ in range(scheme.populations)]
                 else:
                     n = gen.n + 1
-                    genomes = [breed(gen.genomes[p], gen.mu(p), rng) for p in range(scheme.populations)]
-                tasks = [Task((config.seed, n, p, i), genome_to_plain(g))
+                    genomes = [breed(gen.genomes[p], gen.mu(p), rng, bounds=config.mutation)
+                               for p in range(scheme.populations)]
+                tasks = [Task((config.seed, n, p, i), genome_to_plain(g), config.collision_rule, config.eval_repeats,
+                              config.crn)
                          for p, pop in enumerate(genomes) for i, g in enumerate(pop)]
                 view.start(n, len(tasks))
                 began = time.perf_counter()

@@ -21,7 +21,7 @@ from seeds.robot import IR_PERIOD_S, N_IR, Observation, Status
 from seeds.vision import CAMERA_FOV_RAD, CAMERA_HEIGHT, CAMERA_WIDTH
 from sim import epuck
 from sim.scene import MARKERS, Scene
-from sim.supervisor import Supervisor
+from sim.supervisor import DEFAULT_COLLISION_RULE, Supervisor
 from sim.world import World, load_world
 
 MAX_SUBSTEP_M = 0.012  # travel per substep: under the 2 cm wall thickness and a third of the robot radius
@@ -50,12 +50,12 @@ class SimRobot:
     """The simulated e-puck; implements seeds.robot.Robot."""
 
     def __init__(self, world: str | World, seed: int = 0, gui: bool = False,
-                 perturbation: Perturbation | None = None):
+                 perturbation: Perturbation | None = None, collision_rule: str = DEFAULT_COLLISION_RULE):
         self.world = load_world(world)
         self.gui = gui
         self.perturbation = perturbation or Perturbation()
         self.scene = Scene(self.world, 1 + len(self.world.dummies), gui=gui)
-        self.supervisor = Supervisor(self.world)
+        self.supervisor = Supervisor(self.world, collision_rule)
         half = math.tan(CAMERA_FOV_RAD / 2)
         xs = [((c + 0.5) / CAMERA_WIDTH) * 2 - 1 for c in range(CAMERA_WIDTH)]
         self._cam_angles = [-math.atan(x * half) for x in xs]  # column 0 is the left edge
@@ -184,6 +184,8 @@ class SimRobot:
             depth, nx, ny = min(self.scene.contacts(k), default=(0.0, 0.0, 0.0))
             if depth >= 0.0:
                 return x, y
+            if k == 0:
+                self.supervisor.touched()
             x -= depth * nx
             y -= depth * ny
         self.scene.place(k, x, y, h)

@@ -1,19 +1,32 @@
 """The supervisor (section 4.2): times the run, counts collisions, opens and closes the doors, keeps
 the dummy robots in the mission robot's room, detects the finish and applies the time limit.
 
-A collision is the onset of Table 1's collision distance in the mission robot's own IR readings: a
-control step whose reading has V_max >= 2400 after one with V_max < 2400. The paper says "the control
-code also records the number of collisions" (section 4.2), i.e. from the sensors, and counting from
-the readings means a real e-puck's runs are scored exactly like simulated ones. Pressing against a
-wall is one collision; backing off and bumping into it again is another.
+Collisions. The paper says only that "the control code also records the number of collisions c_i"
+(section 4.2), and weighs them as q = (t + 8c)/2, "an equal weighting" (section 5.1), so 8c is of
+the order of t; Table 3 bounds c_n by 35-90. The supervisor counts every rule of COLLISION_RULES at
+once (`counts`); the run's rule picks the one that is c_i (`collisions`, Status.collisions):
+
+* "steps" (the default): every control step whose IR reading has V_max >= 2400, i.e. every step the
+  control code senses a collision antigen (Table 1, codes 5-7). Pressing against a wall for 2 s is
+  ten collisions. Evolved robots score c_n of 10-35 with it, as the paper's do (docs/ga.md).
+* "onset": a step with V_max >= 2400 after one below 2400 (seedtool 0.1.0's rule): pressing against
+  a wall is one collision, backing off and bumping again another; evolved robots score 1-3.
+* "contact": every control step in which the robot's body touched a wall, obstacle or robot (the
+  simulator's contact query; a real e-puck cannot count this one).
+
+The first two count from the robot's own readings, so a real e-puck's runs are scored like
+simulated ones.
 """
 
 from __future__ import annotations
 
 from seeds.antigens import COLLISION_THRESHOLD
+from seeds.errors import UserError
 from seeds.robot import Status
 from sim.world import Segment, World
 
+COLLISION_RULES = ("steps", "onset", "contact")  # see the module docstring
+DEFAULT_COLLISION_RULE = "steps"  # our choice: it puts evolved robots' c_n in the paper's range
 TIME_LIMIT_S = 1250.0  # section 4.2: "Each robot is given 1250 seconds to reach the end-point"
 PENALTY_BY_DOORS_S = (1000.0, 750.0, 500.0)  # section 4.2: penalties for 0, 1 and 2 doors passed
 
@@ -34,9 +47,16 @@ def crosses(a: tuple[float, float], b: tuple[float, float], seg: Segment) -> boo
     return d1 * d2 <= 0 and d3 * d4 <= 0 and (d1 != 0 or d2 != 0)
 
 
+def check_collision_rule(rule: str) -> str:
+    if rule not in COLLISION_RULES:
+        raise UserError(f"collision rule {rule!r}: expected one of {', '.join(COLLISION_RULES)}")
+    return rule
+
+
 class Supervisor:
-    def __init__(self, world: World):
+    def __init__(self, world: World, collision_rule: str = DEFAULT_COLLISION_RULE):
         self.world = world
+        self.collision_rule = check_collision_rule(collision_rule)
         self.reset()
 
     def reset(self) -> None:
@@ -44,21 +64,34 @@ class Supervisor:
         self.time_s = 0.0
         self.room = 0
         self.doors = 0
-        self.collisions = 0
+        self.counts = dict.fromkeys(COLLISION_RULES, 0)
         self.completed = False
         self.pending_door: int | None = None  # passed, but the robot is still in the doorway
         self._colliding = False
         self._counted_step = -1
+        self._touched_step = -1
+
+    @property
+    def collisions(self) -> int:
+        return self.counts[self.collision_rule]
 
     def reading(self, v_max: int) -> None:
-        """Count a collision at the onset of V_max >= 2400; one reading per control step counts."""
+        """Count the reading-based rules; only the first reading of a control step counts."""
         if self._counted_step == self.steps:
             return
         self._counted_step = self.steps
         colliding = v_max >= COLLISION_THRESHOLD
-        if colliding and not self._colliding:
-            self.collisions += 1
+        if colliding:
+            self.counts["steps"] += 1
+            if not self._colliding:
+                self.counts["onset"] += 1
         self._colliding = colliding
+
+    def touched(self) -> None:
+        """The mission robot's body touched a solid or a robot during this control step."""
+        if self._touched_step != self.steps:
+            self._touched_step = self.steps
+            self.counts["contact"] += 1
 
     def moved(self, before: tuple[float, float], after: tuple[float, float]) -> bool:
         """Update for the mission robot's move; True if it has just changed room."""

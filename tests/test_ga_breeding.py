@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from ga.breeding import (
-    EPSILON, MUTATION_MAX, MUTATION_MIN, breed, child_behaviour, crossover, mutate, patterns, pick_parents,
+    EPSILON, MUTATION_MAX, MUTATION_MIN, breed, child_behaviour, crossover, mutate, patterns, pick_parents, reflect,
 )
-from seeds.behaviours import Behaviour, BehaviourType, Side, random_behaviour, used
+from seeds.behaviours import LIMITS, Behaviour, BehaviourType, Side, random_behaviour, used
 
 N = 20_000
 
@@ -135,6 +135,31 @@ def test_static_turn_angle_stays_100():
     g = rng(8)
     b = Behaviour(BehaviourType.STATIC_TURN, S=400, A=100, D=Side.RIGHT)
     assert all(mutate(b, g, epsilon=1.0).A == 100 for _ in range(500))
+
+
+def test_reflect_mirrors_at_the_limits():
+    assert reflect(1040, 50, 800) == 560 and reflect(25, 50, 800) == 75 and reflect(400, 50, 800) == 400
+    assert reflect(135, 10, 90) == 45 and reflect(120, 100, 100) == 100
+    assert reflect(800, 50, 800) == 800 and reflect(50, 50, 800) == 50
+
+
+@pytest.mark.parametrize("kind, lo, hi", [(BehaviourType.WANDER_SINGLE, 50, 800), (BehaviourType.REVERSE_TURN, 500, 800)])
+def test_reflected_mutations_do_not_pile_speeds_on_the_limits(kind, lo, hi):
+    """Mutating uniformly random speeds: clipping puts a large share of them exactly on a limit,
+    reflection about as many as chance (1 / the number of values, per limit)."""
+    g = rng(11)
+    assert LIMITS[kind]["S"] == (lo, hi)
+    speeds = g.integers(lo, hi + 1, N)
+    on_limit = {}
+    for bounds in ("clip", "reflect"):
+        count = 0
+        for s in speeds:
+            b = Behaviour(kind, S=int(s), F=50 if "F" in used(kind) else None, A=60, D=Side.LEFT)
+            count += mutate(b, g, epsilon=1.0, bounds=bounds).S in (lo, hi)
+        on_limit[bounds] = count / N
+    chance = 2 / (hi - lo + 1)
+    assert on_limit["clip"] > 0.15  # section 4.3's +-20-50 % pushes many speeds past a limit
+    assert on_limit["reflect"] < 3 * chance + 5 * math.sqrt(chance / N)
 
 
 def test_children_never_leave_table_2_limits():

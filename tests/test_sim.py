@@ -200,19 +200,50 @@ def test_time_limit_and_penalty_by_doors_passed(doors):
     r.close()
 
 
-def test_collision_is_counted_once_per_contact_from_the_readings():
-    r = robot_in(box_world(start=[1.0, 0.5, -math.pi / 2]))
-    for _ in range(2):  # bump into the bottom wall twice
-        r.drive(600, 600)
-        for _ in range(30):
+SLOW = 100  # speed units: 2.7 mm per control step, so a scripted approach samples the gap finely
+
+
+def _front_reading(gap: float) -> float:
+    """Noise-free V_max of a robot facing a wall with its body `gap` from it: the front pair ps0/ps7."""
+    (px, py), heading = epuck.IR_POSITIONS[0], epuck.IR_HEADINGS[0]
+    return epuck.ir_response((gap + epuck.BODY_RADIUS - px) / math.cos(heading))[0]
+
+
+def test_each_collision_rule_counts_a_scripted_approach_to_a_wall():
+    """Approach a wall slowly, press against it, back off, approach and press again; the expected
+    counts follow from the script: the gap at every reading (exact kinematics) and its IR value."""
+    from seeds.antigens import COLLISION_THRESHOLD
+    from sim.supervisor import COLLISION_RULES
+
+    step = SLOW * SPEED_UNIT_RAD_S * epuck.WHEEL_RADIUS * IR_PERIOD_S
+    g0 = 0.0195
+    script = [SLOW] * 14 + [-SLOW] * 8 + [SLOW] * 12  # forward into the wall, back off, forward again
+    gaps, gap, touched = [], g0, 0
+    for speed in script:
+        gaps.append(gap)  # read before the step
+        gap -= math.copysign(step, speed)
+        if gap < 0:
+            gap, touched = 0.0, touched + 1
+    collision_gap = min(g for g in np.linspace(0, 0.02, 20001) if _front_reading(g) < COLLISION_THRESHOLD)
+    assert all(abs(g - collision_gap) > 2e-4 for g in gaps if g > 0), "the script samples too near the threshold"
+    colliding = [_front_reading(g) >= COLLISION_THRESHOLD for g in gaps]
+    expected = {"steps": sum(colliding), "onset": sum(1 for a, b in zip([False, *colliding], colliding) if b and not a),
+                "contact": touched}
+    assert expected["onset"] == 2 and expected["steps"] > expected["contact"] > expected["onset"]
+    for rule in COLLISION_RULES:
+        r = robot_in(box_world(), collision_rule=rule)
+        put(r, 1.0, 0.01 + epuck.BODY_RADIUS + g0, -math.pi / 2)  # facing the bottom wall, g0 from it
+        for speed in script:
             r.read()
+            r.drive(speed, speed)
             r.step()
-        r.drive(-600, -600)
-        for _ in range(10):
-            r.read()
-            r.step()
-    assert r.status().collisions == 2
-    r.close()
+        assert r.status().collisions == expected[rule], (rule, r.supervisor.counts, expected)
+        r.close()
+
+
+def test_unknown_collision_rule_is_a_user_error():
+    with pytest.raises(UserError, match="collision rule 'bumps'"):
+        robot_in(box_world(), collision_rule="bumps")
 
 
 _TRAJECTORY = """
