@@ -20,10 +20,14 @@ _ROBOTS: dict = {}  # per process: one simulator per (world, perturbation), rese
 
 
 def episode_spec(world: str, controller: str, seed: int, *, ablation: str = "none", seeds: str | None = None,
-                 perturbation: dict | None = None) -> dict:
-    """A unit spec; `seeds` is a seed file's JSON text (so a remote worker needs no shared files)."""
+                 perturbation: dict | None = None, collision_rule: str | None = None) -> dict:
+    """A unit spec; `seeds` is a seed file's JSON text (so a remote worker needs no shared files);
+    collision_rule: sim/supervisor.py's (default: its DEFAULT_COLLISION_RULE)."""
+    from sim.supervisor import DEFAULT_COLLISION_RULE
+
     return {"kind": "episode", "world": world, "controller": controller, "ablation": ablation,
-            "seeds": seeds, "seed": int(seed), "perturbation": perturbation}
+            "seeds": seeds, "seed": int(seed), "perturbation": perturbation,
+            "collision_rule": collision_rule or DEFAULT_COLLISION_RULE}
 
 
 def perturbation_of(plain: dict | None):
@@ -41,7 +45,8 @@ def perturbation_plain(p) -> dict:
     return {f.name: (list(v) if isinstance(v, tuple) else v) for f, v in zip(fields(p), astuple(p))}
 
 
-def _robot(world: str, perturbation: dict | None):
+def robot(world: str, perturbation: dict | None = None):
+    """This process's simulator for the world (and perturbation), built once."""
     from sim.robot import SimRobot
 
     pert = perturbation_of(perturbation)
@@ -73,11 +78,14 @@ def run_unit(spec: dict) -> dict:
     from seeds.loop import run
 
     seed = spec["seed"]
-    robot = _robot(spec["world"], spec["perturbation"])
+    from sim.supervisor import DEFAULT_COLLISION_RULE
+
+    sim = robot(spec["world"], spec["perturbation"])
     rng = np.random.default_rng(seed)
     controller = controller_of(spec, rng)
-    robot.reset(seed)
-    status = run(robot, controller)
+    sim.reset(seed)
+    sim.supervisor.collision_rule = spec.get("collision_rule", DEFAULT_COLLISION_RULE)
+    status = run(sim, controller)
     completed = bool(status.completed)
     return {"completed": completed, "time_s": round(float(status.time_s), 3), "collisions": int(status.collisions),
             "doors": int(status.doors), "t_i": float(status.t_i),

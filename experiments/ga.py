@@ -1,4 +1,5 @@
-"""`seedtool experiment ga`: section 5.1's scenarios, N GA runs each, and the hand-designed controller.
+"""`seedtool experiment ga`: section 5.1's scenarios, N GA runs each, the hand-designed controller,
+and every GA run's final five re-evaluated on fresh seeds.
 
 Each GA run is one unit: `ga.run.new_run` + `ga.run.evolve` with ONE evaluation worker, in its own run
 directory under `<out>/ga-runs/<world>/<scenario>/rNN` (kept: seed file, fitness.png, events); the
@@ -6,23 +7,46 @@ experiment runs as many units side by side as it has workers. A GA run killed wi
 resumes from its own checkpoint (`evolve(resume=True)`) and ends exactly as the uninterrupted one.
 tau is the GA's own wall time (the sum of its generations' wall times, as `ga.run` records it) on
 one core; the number of evaluation workers is recorded with it because tau depends on it.
+
+Re-evaluation. The paper's q is the final generation's own t_n and c_n: the generation that met
+Table 3 was selected for them, so they are biased low. A re-evaluation unit per GA run runs each of
+its final five robots (their behaviours as the run ended, L = 0, the GA's controller) on the same
+REEVAL_SEEDS fresh episode seeds, identical for every run of every scheme (common random numbers
+across schemes), and reports completion, t_i, c and q on them.
 """
 
 from __future__ import annotations
 
 import json
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 from experiments.episodes import HAND, episode_spec
 from experiments.units import Unit, derived_seed
+from ga.breeding import DEFAULT_BOUNDS
+from ga.population import FINAL_FIVE, genome_to_plain
+from sim.supervisor import DEFAULT_COLLISION_RULE
 
 GA_WORKERS_PER_RUN = 1  # our choice: runs are parallel, not evaluations (no idle cores at generation ends)
 HAND_COST = 0.02  # relative cost of one hand-controller episode against one robot-generation of a GA run
+REEVAL_SEEDS = 20  # issue 12: each run's final five re-run on 20 fresh seeds (K, --reeval)
+
+
+@dataclass(frozen=True)
+class Options:
+    """How the GA runs of an experiment evaluate (docs/ga.md) and how many seeds re-evaluate them."""
+
+    collision_rule: str = DEFAULT_COLLISION_RULE
+    eval_repeats: int = 1
+    crn: bool = False
+    mutation: str = DEFAULT_BOUNDS
+    reeval: int = REEVAL_SEEDS
 
 
 def units(world: str, scenarios: list[str], repeats: int, hand_runs: int, seed: int, out: Path,
-          generations: int | None = None) -> list[Unit]:
+          generations: int | None = None, options: Options = Options()) -> list[Unit]:
+    """The GA runs and hand-designed episodes (the re-evaluations follow from their results: reeval_units)."""
     from ga.population import criteria_column, parse_scheme
     from sim.world import world_spec
 
@@ -38,10 +62,33 @@ def units(world: str, scenarios: list[str], repeats: int, hand_runs: int, seed: 
                 "kind": "ga", "world": spec, "world_name": name, "scheme": scheme.name,
                 "seed": derived_seed(seed, "ga", name, scheme.name, k), "generations": generations,
                 "criteria": criteria, "scratch": str(out / "ga-runs" / name / scheme.name / f"r{k:02d}"),
-            }, cost=scheme.populations * scheme.size))
+                "collision_rule": options.collision_rule, "eval_repeats": options.eval_repeats, "crn": options.crn,
+                "mutation": options.mutation,
+            }, cost=scheme.populations * scheme.size * options.eval_repeats))
     for k in range(hand_runs):
-        found.append(Unit(f"hand/{name}/h{k:03d}", episode_spec(spec, HAND, derived_seed(seed, "hand", name, k)),
+        found.append(Unit(f"hand/{name}/h{k:03d}", episode_spec(spec, HAND, derived_seed(seed, "hand", name, k),
+                                                               collision_rule=options.collision_rule),
                           cost=HAND_COST))
+    return found
+
+
+def reeval_seeds(seed: int, world_name: str, k: int) -> list[int]:
+    """The K episode seeds of every re-evaluation in a world: the same for every scheme and run."""
+    return [derived_seed(seed, "reeval", world_name, j) for j in range(k)]
+
+
+def reeval_units(results: dict[str, dict], seed: int, k: int) -> list[Unit]:
+    """One re-evaluation unit per finished GA run in results."""
+    found = []
+    for key, r in sorted(results.items()):
+        if not key.startswith("ga/") or k <= 0:
+            continue
+        config = r["config"]
+        found.append(Unit("reeval/" + key.removeprefix("ga/"), {
+            "kind": "reeval", "world": config["world"], "genomes": r["final_five"],
+            "seeds": reeval_seeds(seed, config["world_name"], k),
+            "collision_rule": config.get("collision_rule", DEFAULT_COLLISION_RULE),
+        }, cost=len(r["final_five"]) * k * HAND_COST * 2))
     return found
 
 
@@ -65,7 +112,9 @@ def run_unit(spec: dict) -> dict:
 
     run_dir = _run_dir(spec.get("scratch"))
     config = garun.RunConfig(world=spec["world"], world_name=spec["world_name"], scheme=spec["scheme"],
-                             seed=spec["seed"], generations=spec["generations"], criteria=spec["criteria"])
+                             seed=spec["seed"], generations=spec["generations"], criteria=spec["criteria"],
+                             collision_rule=spec["collision_rule"], eval_repeats=spec["eval_repeats"],
+                             crn=spec["crn"], mutation=spec["mutation"])
     command = f"seedtool experiment ga (unit {spec['world_name']} {spec['scheme']} seed {spec['seed']})"
     resume = (run_dir / garun.MANIFEST).exists()
     if resume and garun.config_of(garun.read_manifest(run_dir)) != config:
@@ -75,6 +124,8 @@ def run_unit(spec: dict) -> dict:
     sf = garun.evolve(run_dir, GA_WORKERS_PER_RUN, resume=resume, command=command, display=False)
     manifest = garun.read_manifest(run_dir)
     history = [json.loads(line) for line in (run_dir / garun.EVENTS).read_text().splitlines() if line.strip()]
+    gen = garun.load_checkpoint(run_dir, config)[0]
+    final_five = [genome_to_plain(gen.genomes[p][i]) for p, i in gen.ranked()[:FINAL_FIVE]]
     m = sf.metrics
     return {
         "tau": manifest["result"]["wall_s"], "workers": GA_WORKERS_PER_RUN,
@@ -83,11 +134,52 @@ def run_unit(spec: dict) -> dict:
         "sim_s": round(sum(h["sim_s"] for h in history), 3), "resumed": len(manifest["resumed"]),
         "history": [{k: h[k] for k in ("generation", "t_n", "c_n", "f_n", "wall_s")} for h in history],
         "run_dir": str(run_dir), "seedfile": seedfile.to_plain(sf), "config": asdict(config),
+        "final_five": final_five,
     }
 
 
-def scenario_values(results: dict[str, dict], world: str, scenario: str, measure: str) -> list[float]:
-    prefix = f"ga/{world}/{scenario}/"
+def run_reeval(spec: dict) -> dict:
+    """Each genome on each seed, from its behaviours with L = 0 (as the GA evaluates it); every
+    episode's result and the summary (reeval_summary)."""
+    from experiments.episodes import robot
+    from ga.evaluate import episode
+    from ga.population import genome_from_plain
+
+    sim = robot(spec["world"])
+    episodes = []
+    for r, plain in enumerate(spec["genomes"]):
+        genome = genome_from_plain(plain)
+        for j, s in enumerate(spec["seeds"]):
+            status, _ = episode(sim, genome, None, (s,), spec["collision_rule"])
+            episodes.append({"robot": r, "seed": j, "t_i": float(status.t_i), "time_s": round(float(status.time_s), 3),
+                             "completed": bool(status.completed), "collisions": int(status.collisions)})
+    return {"episodes": episodes, **reeval_summary(episodes)}
+
+
+def reeval_summary(episodes: list[dict]) -> dict:
+    """Completion rate (%), t (mean t_i, penalties included), c, q = (t + 8c)/2 with penalties, q over
+    the completed episodes only (the paper's way for the hand-designed controller), and the mean
+    over the robots of the coefficient of variation of each robot's t_i."""
+    import numpy as np
+
+    from seeds.metrics import quality
+
+    t = np.array([e["t_i"] for e in episodes])
+    c = np.array([e["collisions"] for e in episodes], dtype=float)
+    done = [e for e in episodes if e["completed"]]
+    by_robot = {}
+    for e in episodes:
+        by_robot.setdefault(e["robot"], []).append(e["t_i"])
+    cv = [float(np.std(v, ddof=1) / np.mean(v)) for v in by_robot.values() if len(v) > 1]
+    return {"rate": 100.0 * len(done) / len(episodes), "t": float(t.mean()), "c": float(c.mean()),
+            "q": quality(float(t.mean()), float(c.mean())),
+            "q_done": float(np.mean([quality(e["time_s"], e["collisions"]) for e in done])) if done else None,
+            "cv_t": float(np.mean(cv)) if cv else None}
+
+
+def scenario_values(results: dict[str, dict], world: str, scenario: str, measure: str, kind: str = "ga") -> list:
+    """One value per run, in run order; kind "reeval" gives the re-evaluation's measures."""
+    prefix = f"{kind}/{world}/{scenario}/"
     return [r[measure] for k, r in sorted(results.items()) if k.startswith(prefix)]
 
 

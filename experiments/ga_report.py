@@ -1,5 +1,11 @@
 """The GA experiment's report: Tables 6-10 ours beside the paper's, the hand-designed controller, the
-paper's findings checked one by one, CSV files and plots. Built from every result in the out dir."""
+paper's findings checked one by one on the in-GA figures and again on the re-evaluated ones, CSV
+files and plots. Built from every result in the out dir.
+
+Z_t and Z_s means are compared as the paper prints them, rounded to whole per cent (Tables 6 and 9):
+"Z_s = 100" is a mean that rounds to 100. The chance that five unrelated random antibodies share a
+speed (Table 2's ranges, random types) is stated beside the Z_s findings: a multiple-population run
+can miss 100 % by chance alone."""
 
 from __future__ import annotations
 
@@ -10,7 +16,9 @@ from experiments import paper
 from experiments.ga import hand_runs, scenario_values
 from experiments.report import MARK, box_plots, cell, fitness_curves, level, markdown_table, write_csv
 from experiments.stats import confidence, mean, sd
+from ga.population import FINAL_FIVE
 from seeds.files import write_atomic
+from seeds.metrics import quality
 
 SIG = paper.SIGNIFICANCE
 PAIRS = paper.COMPARISONS[:3]  # single against multiple with the same number of robots
@@ -19,21 +27,72 @@ SINGLE = ("single-25", "single-40", "single-50")
 REPORT = "ga-report.md"
 
 
+RE_MEASURES = ("rate", "t", "c", "q", "q_done", "cv_t")  # experiments.ga.reeval_summary
+RUN_MEASURES = (*paper.MEASURES, "generations", "criterion", "t_n", "c_n")
+Q_FINDINGS = ("f_q_sig", "f_q_better_not_sig", "f_hand_multi", "f_hand_all", "f_hand_beaten", "f_hand_single_not_sig")
+
+
+def duplicate_speed_chance(group: int = FINAL_FIVE) -> tuple[float, float]:
+    """(P(two random antibodies have the same speed), P(a group of five has a repeated speed)) for
+    uniformly random types and speeds within Table 2's limits (seeds.behaviours.random_behaviour).
+    P(all different) = 5! e_5(p), e_5 the elementary symmetric polynomial of the speeds' probabilities."""
+    import math
+
+    import numpy as np
+
+    from seeds.behaviours import LIMITS
+
+    ranges = [LIMITS[kind]["S"] for kind in LIMITS]
+    lo, hi = min(r[0] for r in ranges), max(r[1] for r in ranges)
+    p = np.zeros(hi - lo + 1)
+    for a, b in ranges:
+        p[a - lo:b - lo + 1] += 1.0 / len(ranges) / (b - a + 1)
+    e = np.zeros(group + 1)
+    e[0] = 1.0
+    for x in p:
+        e[1:] = e[1:] + x * e[:-1]
+    return float((p ** 2).sum()), 1.0 - math.factorial(group) * float(e[group])
+
+
 class Data:
-    """The results of one world, by scenario and measure."""
+    """The results of one world, by scenario and measure (in-GA) and re-evaluated measure (`re`);
+    `reevaluated_view` puts the re-evaluation's q (penalties included) in place of the in-GA q and the
+    hand-designed q_all (every run, penalties included) in place of its q over completed runs, so the
+    same findings can be checked on it."""
 
     def __init__(self, results: dict[str, dict], world: str) -> None:
         self.world = world
+        self.reevaluated = False
         names = {k.split("/")[2] for k in results if k.startswith(f"ga/{world}/")}
         order = [s for s in paper.SCENARIOS if s in names] + sorted(names - set(paper.SCENARIOS))
         self.scenarios = order
-        self.values = {s: {m: scenario_values(results, world, s, m) for m in (*paper.MEASURES, "generations")}
-                       for s in order}
-        self.curves = {s: [[(h["generation"], h["f_n"]) for h in r["history"]]
-                           for k, r in sorted(results.items()) if k.startswith(f"ga/{world}/{s}/")] for s in order}
+        self.values = {s: {m: scenario_values(results, world, s, m) for m in RUN_MEASURES} for s in order}
+        self.re = {s: {m: scenario_values(results, world, s, m, "reeval") for m in RE_MEASURES} for s in order}
+        self.runs = {s: [(k.split("/")[3], r) for k, r in sorted(results.items()) if k.startswith(f"ga/{world}/{s}/")]
+                     for s in order}
+        self.reevals = {k.removeprefix("reeval/"): r for k, r in results.items() if k.startswith(f"reeval/{world}/")}
+        self.curves = {s: [[(h["generation"], h["f_n"]) for h in r["history"]] for _, r in self.runs[s]] for s in order}
         self.hand = hand_runs(results, world)
         self.hand_q = [r["q"] for r in self.hand if r["completed"]]
         self.hand_failed = sum(1 for r in self.hand if not r["completed"])
+
+    @property
+    def reevaluated_view(self) -> Data:
+        view = Data.__new__(Data)
+        view.__dict__.update(self.__dict__)
+        view.values = {s: dict(v) for s, v in self.values.items()}
+        view.reevaluated = True
+        for s in view.scenarios:
+            view.values[s]["q"] = self.re[s]["q"] if len(self.re[s]["q"]) == len(self.values[s]["q"]) else []
+        view.hand_q = [quality(r["t_i"], r["collisions"]) for r in self.hand]
+        return view
+
+    @property
+    def has_reeval(self) -> bool:
+        return any(self.re[s]["q"] for s in self.scenarios)
+
+    def r(self, scenario: str, measure: str) -> list[float]:
+        return [v for v in self.re.get(scenario, {}).get(measure, []) if v is not None]
 
     def v(self, scenario: str, measure: str) -> list[float]:
         return self.values.get(scenario, {}).get(measure, [])
@@ -88,26 +147,38 @@ def f_zs_sig(d: Data):
     return _pairs_check(d, "Z_s", lambda c, a, b: b > a and c is not None and c >= SIG)
 
 
+def printed(value: float) -> int:
+    """A Z mean as the paper prints it: whole per cent, halves up."""
+    return int(value + 0.5)
+
+
 def f_zs_100(d: Data):
-    runs = [z for s in MULTI for z in d.v(s, "Z_s")]
-    if not runs:
+    means = {s: d.m(s, "Z_s") for s in MULTI if d.v(s, "Z_s")}
+    if not means:
         return None, "no multiple-population runs"
+    runs = [z for s in MULTI for z in d.v(s, "Z_s")]
     full = sum(1 for z in runs if z >= 100.0 - 1e-9)
-    return full == len(runs), f"{full} of {len(runs)} multiple-population runs have Z_s = 100%"
+    pair, group = duplicate_speed_chance()
+    chance = (1 - group) ** 8 * len(runs)
+    return all(printed(v) == 100 for v in means.values()), (
+        ", ".join(f"{s} {v:.1f}% (printed {printed(v)})" for s, v in means.items())
+        + f"; {full} of {len(runs)} runs at exactly 100% (unrelated random antibodies: {chance:.1f} expected, "
+          f"a repeated speed in a group of five having chance {100 * group:.2f}%)")
 
 
 def f_zs_single_below(d: Data):
     means = {s: d.m(s, "Z_s") for s in SINGLE if d.v(s, "Z_s")}
     if not means:
         return None, "no single-population runs"
-    return all(v < 100.0 - 1e-9 for v in means.values()), ", ".join(f"{s} {v:.1f}%" for s, v in means.items())
+    return all(printed(v) < 100 for v in means.values()), ", ".join(f"{s} {v:.1f}% (printed {printed(v)})"
+                                                                   for s, v in means.items())
 
 
 def f_zt_below(d: Data):
     means = {s: d.m(s, "Z_t") for s in d.scenarios}
     if not means:
         return None, "no runs"
-    return all(v < 100.0 for v in means.values()), ", ".join(f"{s} {v:.1f}%" for s, v in means.items())
+    return all(printed(v) < 100 for v in means.values()), ", ".join(f"{s} {v:.1f}%" for s, v in means.items())
 
 
 def _only(d: Data, a: str, b: str, measures: tuple[str, ...]):
@@ -234,10 +305,53 @@ def _means_rows(d: Data) -> list[list]:
         row = [s, len(d.v(s, "q"))]
         for m in paper.MEASURES:
             ours, theirs = d.m(s, m), ref.get(s, {}).get(m)
-            row.append(f"{cell(ours)} ({cell(theirs, 0) if theirs is not None else '-'})")
-        row.append(cell(d.m(s, "generations")))
+            shown = str(printed(ours)) if m in ("Z_t", "Z_s") and ours is not None else cell(ours)
+            row.append(f"{shown} ({cell(theirs, 0) if theirs is not None else '-'})")
+        row += [cell(d.m(s, "c_n")), cell(d.m(s, "generations")), _stops(d.v(s, "criterion"))]
         rows.append(row)
     return rows
+
+
+def _stops(criteria: list) -> str:
+    """How the runs stopped: criterion number x count, e.g. "3x8 2x2"; "cap" for a --generations cap."""
+    counts: dict[str, int] = {}
+    for c in criteria:
+        label = "cap" if c is None else str(c)
+        counts[label] = counts.get(label, 0) + 1
+    return " ".join(f"{k}x{v}" for k, v in sorted(counts.items()))
+
+
+def _reeval_rows(d: Data) -> list[list]:
+    rows = []
+    for s in d.scenarios:
+        if not d.r(s, "q"):
+            continue
+        rows.append([s, len(d.r(s, "q")), cell(d.m(s, "q")), cell(mean(d.r(s, "q"))), cell(mean(d.r(s, "q_done"))),
+                     cell(mean(d.r(s, "rate"))), cell(mean(d.r(s, "t"))), cell(mean(d.r(s, "c"))),
+                     cell(mean(d.r(s, "cv_t")), 2), cell(mean(d.r(s, "q")) / max(d.m(s, "q"), 1e-9), 2)])
+    return rows
+
+
+def _reeval_tests(d: Data) -> list[list]:
+    rows = []
+    for a, b in paper.COMPARISONS:
+        if d.r(a, "q") and d.r(b, "q"):
+            rows.append([a, b, *(level(confidence(d.r(a, m), d.r(b, m)), SIG) for m in ("q", "q_done", "rate", "t", "c"))])
+    return rows
+
+
+def _run_rows(d: Data) -> list[list]:
+    rows = []
+    for s in d.scenarios:
+        for run, r in d.runs[s]:
+            re = d.reevals.get(f"{d.world}/{s}/{run}", {})
+            rows.append([s, run, r["generations"], "cap" if r["criterion"] is None else r["criterion"], r["t_n"], r["c_n"],
+                         r["q"], re.get("rate"), re.get("t"), re.get("c"), re.get("q"), re.get("q_done"), re.get("cv_t")])
+    return rows
+
+
+RUN_HEADERS = ["scenario", "run", "generations", "stop", "t_n", "c_n", "q", "re_rate", "re_t", "re_c", "re_q",
+               "re_q_done", "re_cv_t"]
 
 
 def _tests_rows(d: Data) -> list[list]:
@@ -259,9 +373,11 @@ def world_section(d: Data) -> str:
     lines = [f"## {name}\n"]
     cite_m, cite_c = paper.CITE_MEANS.get(name, "-"), paper.CITE_CONFIDENCES.get(name, "-")
     if d.scenarios:
-        lines.append(f"Means, ours (paper's {cite_m} in brackets); tau is wall-clock seconds of one GA run on one core.\n")
-        lines.append(markdown_table(["scenario", "runs", "tau (s)", "q", "Z_t (%)", "Z_s (%)", "generations"],
-                                    _means_rows(d)))
+        lines.append(f"Means, ours (paper's {cite_m} in brackets); tau is wall-clock seconds of one GA run on one core; "
+                     f"q = (t_n + 8 c_n)/2 of the final generation (the paper's, in-GA); Z means rounded to whole "
+                     f"per cent as the paper prints them; stop: Table 3 criterion x runs.\n")
+        lines.append(markdown_table(["scenario", "runs", "tau (s)", "q", "Z_t (%)", "Z_s (%)", "c_n", "generations",
+                                     "stop"], _means_rows(d)))
     else:
         lines.append("No GA runs in this world yet.\n")
     if d.hand:
@@ -278,14 +394,51 @@ def world_section(d: Data) -> str:
         rows = [[s, cell(d.m(s, "q")), level(d.hand_test(s), SIG)] for s in d.scenarios]
         lines.append(f"\nHand-designed q ({cell(mean(d.hand_q))}) against each scenario's q: confidence (%).\n")
         lines.append(markdown_table(["scenario", "mean q", "confidence"], rows))
+    if d.has_reeval:
+        lines.append(reeval_section(d))
     checked = [(text, cite, *check(d)) for text, cite, check in WORLD_FINDINGS.get(name, [])]
     tally = ", ".join(f"{sum(1 for c in checked if c[2] is v)} {MARK[v].split(' (')[0]}" for v in (True, False, None))
-    lines.append(f"\nFindings of the paper, checked on our runs ({tally}):\n")
+    lines.append(f"\nFindings of the paper, checked on our runs, in-GA figures ({tally}):\n")
     for text, cite, holds, detail in checked:
         lines.append(f"- **{MARK[holds]}**: {text} ({cite}). Ours: {detail}.")
+    if d.has_reeval:
+        re = d.reevaluated_view
+        again = [(text, cite, *check(re)) for text, cite, check in WORLD_FINDINGS.get(name, [])
+                 if check.__name__ in Q_FINDINGS]
+        lines.append("\nThe findings on q again, on the re-evaluated q (penalties included) and, for the "
+                     "hand-designed controller, q_all over all its runs (penalties included):\n")
+        for text, cite, holds, detail in again:
+            lines.append(f"- **{MARK[holds]}**: {text} ({cite}). Re-evaluated: {detail}.")
     if d.scenarios:
         lines.append(f"\nPlots: `ga-{name}-boxplots.png`, `ga-{name}-fitness.png`.\n")
     return "\n".join(lines) + "\n"
+
+
+def reeval_section(d: Data) -> str:
+    seeds = {len(r["episodes"]) // max(1, len({e["robot"] for e in r["episodes"]})) for r in d.reevals.values()}
+    lines = [f"\nRe-evaluation: each run's final five re-run on {'/'.join(map(str, sorted(seeds)))} fresh seeds, the "
+             f"same for every run and scheme. q (re) = (t + 8c)/2 with the penalised t_i over all episodes; "
+             f"q (re, completed) over completed episodes only; CV: each robot's coefficient of variation of t_i "
+             f"over the seeds, mean over robots and runs; ratio: re-evaluated q / in-GA q.\n",
+             markdown_table(["scenario", "runs", "q in-GA", "q (re)", "q (re, completed)", "completed (%)", "t (s)", "c",
+                             "CV of t", "ratio"], _reeval_rows(d))]
+    tests = _reeval_tests(d)
+    if tests:
+        lines.append(f"\nConfidence levels (%) of the t-tests on the re-evaluated figures (per run); bold: "
+                     f"significant at {SIG:.0f}%.\n")
+        lines.append(markdown_table(["scenario", "against", "q (re)", "q (re, completed)", "completed", "t", "c"], tests))
+    if d.hand:
+        q_all = [quality(r["t_i"], r["collisions"]) for r in d.hand]
+        rows = [[s, cell(mean(d.r(s, "q"))), level(confidence(q_all, d.r(s, "q")), SIG),
+                 cell(mean(d.r(s, "q_done"))), level(confidence(d.hand_q, d.r(s, "q_done")), SIG)]
+                for s in d.scenarios if d.r(s, "q")]
+        lines.append(f"\nHand-designed controller against the re-evaluated runs: its q_all {cell(mean(q_all))} (all "
+                     f"runs, penalties included) against q (re), its q {cell(mean(d.hand_q))} (completed runs) "
+                     f"against q (re, completed); confidence (%).\n")
+        lines.append(markdown_table(["scenario", "q (re)", "vs hand q_all", "q (re, completed)", "vs hand q"], rows))
+    lines.append("\nEvery run (stop: the Table 3 criterion that ended it; re_: re-evaluated):\n")
+    lines.append(markdown_table(RUN_HEADERS, _run_rows(d)))
+    return "\n".join(lines)
 
 
 def table_8(w1: Data, w2: Data) -> tuple[str, list[list]]:
@@ -309,14 +462,20 @@ def table_8(w1: Data, w2: Data) -> tuple[str, list[list]]:
 def write(out: Path, results: dict[str, dict], header: str) -> Path:
     """Write ga-report.md, the CSV files and the plots for every world with results; the report's path."""
     out = Path(out)
-    worlds = sorted({k.split("/")[1] for k in results if k.startswith(("ga/", "hand/"))})
+    worlds = sorted({k.split("/")[1] for k in results if k.startswith(("ga/", "hand/", "reeval/"))})
     data = {w: Data(results, w) for w in worlds}
     md = ["# GA experiment (section 5.1, Tables 6-10)\n", header]
     for w, d in data.items():
         md.append(world_section(d))
-        run_rows = [[w, s, i, *(d.v(s, m)[i] for m in (*paper.MEASURES, "generations"))]
-                    for s in d.scenarios for i in range(len(d.v(s, "q")))]
-        write_csv(out / f"ga-{w}-runs.csv", ["world", "scenario", "repeat", *paper.MEASURES, "generations"], run_rows)
+        write_csv(out / f"ga-{w}-runs.csv", ["world", *RUN_HEADERS[:2], *paper.MEASURES, *RUN_HEADERS[2:]],
+                  [[w, *row[:2], *(r[m] for m in paper.MEASURES), *row[2:]]
+                   for row, (_, r) in zip(_run_rows(d), [x for s in d.scenarios for x in d.runs[s]])])
+        if d.has_reeval:
+            write_csv(out / f"ga-{w}-reeval.csv", ["scenario", "runs", "q_in_ga", "q_re", "q_re_completed",
+                                                   "completed_pct", "t_re", "c_re", "cv_t", "ratio"],
+                      [[s, len(d.r(s, "q")), d.m(s, "q"), mean(d.r(s, "q")), mean(d.r(s, "q_done")),
+                        mean(d.r(s, "rate")), mean(d.r(s, "t")), mean(d.r(s, "c")), mean(d.r(s, "cv_t")),
+                        mean(d.r(s, "q")) / max(d.m(s, "q"), 1e-9)] for s in d.scenarios if d.r(s, "q")])
         ref = paper.MEANS.get(w, {})
         write_csv(out / f"ga-{w}-means.csv",
                   ["scenario", "runs", *paper.MEASURES, *(f"paper_{m}" for m in paper.MEASURES)],

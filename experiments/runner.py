@@ -1,6 +1,6 @@
 """The run store (resumable, atomic) and the executor backends (local processes or a Dask cluster).
 
-An experiment is a list of units: one GA run, or one controller episode. A unit is plain data (its
+An experiment is a list of units: one GA run, one controller episode, or one re-evaluation. A unit is plain data (its
 key and spec); `execute(spec)` runs it anywhere and returns a plain result. The store keeps each
 finished unit's result as its own JSON file under `<out>/results/`, written atomically the moment
 it arrives, so a killed experiment loses only the units that were running; re-run with the same
@@ -21,6 +21,7 @@ from pathlib import Path
 from zlib import crc32
 
 from experiments.episodes import run_unit as run_episode
+from experiments.ga import run_reeval
 from experiments.ga import run_unit as run_ga
 from experiments.units import Unit, derived_seed  # noqa: F401  (derived_seed: still imported from here by ais.py)
 from ga.evaluate import SCHEDULER_TIMEOUT_S
@@ -34,7 +35,7 @@ START_METHOD = "spawn"  # pool workers are children of the experiment, so they d
 RESULT_FORMAT = "seedtool.experiment-result"
 
 
-KINDS = {"ga": run_ga, "episode": run_episode}  # spec["kind"] -> the function that runs it
+KINDS = {"ga": run_ga, "episode": run_episode, "reeval": run_reeval}  # spec["kind"] -> the function that runs it
 
 
 def execute(spec: dict) -> dict:

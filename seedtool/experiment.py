@@ -62,6 +62,11 @@ def _ga_line(r: dict) -> str:
             f"tau {r['tau']:.0f}s")
 
 
+def _reeval_line(r: dict) -> str:
+    q = "-" if r["q_done"] is None else f"{r['q_done']:.1f}"
+    return f"re-evaluated: completed {r['rate']:.0f}% t {r['t']:.0f}s c {r['c']:.1f} q {r['q']:.1f} (completed: {q})"
+
+
 def _split(text: str | None, default, what: str) -> list[str]:
     if text is None:
         return list(default)
@@ -81,29 +86,50 @@ def ga(
     out: Path = typer.Option(None, "--out", help=_OUT),
     workers: int = typer.Option(None, "--workers", min=1, help=_WORKERS),
     seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, help="Seed every run's seed is derived from."),
+    collision_rule: str = typer.Option(None, "--collision-rule", help="What counts as a collision: steps, onset or contact (default: steps; docs/sim.md)."),
+    eval_repeats: int = typer.Option(1, "--eval-repeats", min=1, help="Episodes per GA evaluation, t and c their means (default: 1, the paper's)."),
+    crn: bool = typer.Option(False, "--crn", help="Common random numbers: every robot of a generation gets the same episode seeds."),
+    mutation: str = typer.Option(None, "--mutation", help="Out-of-range mutations: reflect or clip (seedtool 0.1.0) (default: reflect)."),
+    reeval: int = typer.Option(None, "--reeval", min=0, help="Fresh seeds each run's final five are re-run on (default: 20); 0: none."),
     backend: str = typer.Option("local", "--backend", help=_BACKEND),
     scheduler: str = typer.Option(None, "--scheduler", help=_SCHEDULER),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No line per finished run."),
 ) -> None:
     """Tables 6-10: the GA scenarios of section 5.1 and the hand-designed controller, with t-tests and
-    the paper's figures and findings beside ours."""
+    the paper's figures and findings beside ours; every run's final five re-evaluated on fresh seeds."""
     from experiments import ga as exp
     from experiments import ga_report, paper
     from experiments.runner import run_units
+    from ga.breeding import BOUNDS, DEFAULT_BOUNDS
     from ga.population import parse_scheme
+    from sim.supervisor import DEFAULT_COLLISION_RULE, check_collision_rule
 
     try:
         names = [parse_scheme(s).name for s in _split(scenarios, paper.SCENARIOS, "--scenarios")]
     except UserError as err:
         raise UserError(f"--scenarios: {err}".replace("--scheme ", "")) from None
+    try:
+        rule = check_collision_rule(collision_rule or DEFAULT_COLLISION_RULE)
+    except UserError as err:
+        raise UserError(f"--collision-rule: {err}") from None
+    if mutation is not None and mutation not in BOUNDS:
+        raise UserError(f"--mutation {mutation}: expected one of {', '.join(BOUNDS)}")
+    options = exp.Options(rule, eval_repeats, crn, mutation or DEFAULT_BOUNDS,
+                          exp.REEVAL_SEEDS if reeval is None else reeval)
     store, n, backend = _common(out, "ga", workers, backend, scheduler)
     repeats = paper.REPEATS if repeats is None else repeats
     hand_runs = paper.HAND_RUNS if hand_runs is None else hand_runs
-    units = exp.units(world, names, repeats, hand_runs, seed, store.out, generations)
-    run_units(units, store, backend=backend, workers=n, scheduler=scheduler, progress=_progress(quiet, _ga_line))
-    results = {**store.scan("ga"), **store.scan("hand")}
+    units = exp.units(world, names, repeats, hand_runs, seed, store.out, generations, options)
+    results = run_units(units, store, backend=backend, workers=n, scheduler=scheduler,
+                        progress=_progress(quiet, _ga_line))
+    run_units(exp.reeval_units(results, seed, options.reeval), store, backend=backend, workers=n,
+              scheduler=scheduler, progress=_progress(quiet, _reeval_line))
+    results = {**store.scan("ga"), **store.scan("hand"), **store.scan("reeval")}
     header = _header("ga", store, n, backend, seed, f"Each GA run used {exp.GA_WORKERS_PER_RUN} evaluation "
-                     f"worker (tau depends on it).{' Generations capped at ' + str(generations) + '.' if generations else ''}")
+                     f"worker (tau depends on it).{' Generations capped at ' + str(generations) + '.' if generations else ''}"
+                     f" Collision rule {rule}; {eval_repeats} episode(s) per evaluation"
+                     f"{', common random numbers' if crn else ''}; mutations {options.mutation}ed; "
+                     f"re-evaluation on {options.reeval} seeds.")
     path = ga_report.write(store.out, results, header)
     typer.echo(f"report: {path}")
 

@@ -25,34 +25,61 @@ IR_POSITIONS = (
 IR_HEADINGS = (-0.30, -0.80, -1.571, -2.64, 2.64, 1.571, 0.80, 0.30)
 IR_HEIGHT = 0.033  # epuck.md 2.1: sensors 33 mm above the ground
 
-# epuck.md 2.3 A: the calibrated Webots table (distance m, raw value, relative Gaussian noise sigma),
-# the one on which the paper's 250 / 2400 thresholds make sense. Beyond the last row the value stays
-# at the last row's, as in Webots' lookup tables.
-IR_TABLE = (
+# IR response curves (distance m, raw value, relative Gaussian noise sigma), interpolated linearly;
+# beyond the last row the value stays at the last row's, as in Webots' lookup tables. A world file
+# picks one by name (`ir_curve`, docs/worlds.md).
+# epuck.md 2.3 A: the calibrated Webots table, on which the paper's thresholds fall at 3.4 cm (250)
+# and 9 mm (2400) from a sensor, i.e. 2400 is a body 2-4 mm from the wall.
+WEBOTS_A = (
     (0.000, 4095, 0.005), (0.005, 3474, 0.037), (0.010, 2211, 0.071), (0.020, 676, 0.105),
     (0.030, 306, 0.125), (0.040, 164, 0.206), (0.050, 90, 0.269), (0.060, 56, 0.438),
     (0.070, 34, 0.704),
 )
-IR_RANGE = IR_TABLE[-1][0]
+# Our calibration (docs/worlds.md): table A from 3 cm on (so "near" still starts at 3.4 cm), its two
+# nearest rows moved out so that 2400, Table 1's collision distance, falls at COLLISION_DISTANCE from
+# the sensor (a body 1.2-1.5 cm from the wall). With it the collisions counted per control step are on
+# the paper's scale (c of 10-35 for evolved robots, section 5.1's "equal weighting" of t and 8c).
+COLLISION_DISTANCE = 0.02
+CALIBRATED = (
+    (0.000, 4095, 0.005), (COLLISION_DISTANCE / 2, 3250, 0.037), (COLLISION_DISTANCE, 2400, 0.071),
+    *WEBOTS_A[4:],
+)
+IR_CURVES = {"calibrated": CALIBRATED, "webots-a": WEBOTS_A}
+DEFAULT_IR_CURVE = "calibrated"
+IR_TABLE = IR_CURVES[DEFAULT_IR_CURVE]
+IR_RANGE = 0.070  # every curve ends at 7 cm (epuck.md 2.2: the Webots tables stop there)
 IR_MAX = 4095  # epuck.md 2.3: raw values up to 4095
 
 CAMERA_POSITION = (0.030, 0.0)  # epuck.md 3: the Webots camera sits 3 cm forward of the centre ...
 CAMERA_HEIGHT_M = 0.028  # ... 28 mm above the ground
 CAMERA_RANGE = 4.0  # metres; farther than any wall of a three-room building
 
-_DISTANCES = tuple(row[0] for row in IR_TABLE)
+class IrCurve:
+    """One response curve of IR_CURVES, with what lookups need precomputed."""
+
+    def __init__(self, rows) -> None:
+        self.rows = tuple(rows)
+        self._distances = tuple(row[0] for row in self.rows)
+        self.far = (float(self.rows[-1][1]), self.rows[-1][2])  # nothing in range
+
+    def response(self, distance: float) -> tuple[float, float]:
+        """(mean raw value, noise sigma as a fraction of it) at a distance, interpolated in the rows."""
+        if distance >= self._distances[-1]:
+            return self.far
+        if distance <= 0.0:
+            return float(self.rows[0][1]), self.rows[0][2]
+        k = bisect.bisect_right(self._distances, distance)
+        (d0, v0, s0), (d1, v1, s1) = self.rows[k - 1], self.rows[k]
+        w = (distance - d0) / (d1 - d0)
+        return v0 + w * (v1 - v0), s0 + w * (s1 - s0)
 
 
-def ir_response(distance: float) -> tuple[float, float]:
-    """(mean raw value, noise sigma as a fraction of it) at a distance, interpolated in table A."""
-    if distance >= IR_RANGE:
-        return float(IR_TABLE[-1][1]), IR_TABLE[-1][2]
-    if distance <= 0.0:
-        return float(IR_TABLE[0][1]), IR_TABLE[0][2]
-    k = bisect.bisect_right(_DISTANCES, distance)
-    (d0, v0, s0), (d1, v1, s1) = IR_TABLE[k - 1], IR_TABLE[k]
-    w = (distance - d0) / (d1 - d0)
-    return v0 + w * (v1 - v0), s0 + w * (s1 - s0)
+CURVES = {name: IrCurve(rows) for name, rows in IR_CURVES.items()}
+
+
+def ir_response(distance: float, curve: str = DEFAULT_IR_CURVE) -> tuple[float, float]:
+    """(mean raw value, noise sigma as a fraction of it) at a distance on a named curve."""
+    return CURVES[curve].response(distance)
 
 
 def wheel_velocities(left: float, right: float) -> tuple[float, float]:

@@ -28,7 +28,6 @@ MAX_SUBSTEP_M = 0.012  # travel per substep: under the 2 cm wall thickness and a
 CONTACT_MARGIN = 0.005  # a robot farther than this from every solid's bounding box cannot touch it
 IR_MARGIN = 0.01  # beyond IR range + this (a marker's depth and more) no IR ray can hit anything
 PUSH_ITERATIONS = 6  # contact resolutions per substep (a corner needs two or three)
-_FAR = epuck.ir_response(epuck.IR_RANGE)  # what a sensor reads with nothing in range
 _MISSES = ((-1, -1, 1.0),) * N_IR  # rayTestBatch: (object, link, fraction) of a ray that hits nothing
 _IR_RAYS = tuple((px, py, math.cos(a), math.sin(a)) for (px, py), a in zip(epuck.IR_POSITIONS, epuck.IR_HEADINGS))
 DUMMY_TURN_CHANGE = 0.1  # per step, the chance that a dummy picks a new wander curvature
@@ -56,6 +55,7 @@ class SimRobot:
         self.perturbation = perturbation or Perturbation()
         self.scene = Scene(self.world, 1 + len(self.world.dummies), gui=gui)
         self.supervisor = Supervisor(self.world, collision_rule)
+        self.ir_curve = epuck.CURVES[self.world.ir_curve]
         half = math.tan(CAMERA_FOV_RAD / 2)
         xs = [((c + 0.5) / CAMERA_WIDTH) * 2 - 1 for c in range(CAMERA_WIDTH)]
         self._cam_angles = [-math.atan(x * half) for x in xs]  # column 0 is the left edge
@@ -156,9 +156,10 @@ class SimRobot:
         noise = (self._rng if k == 0 else self._dummy_rng).standard_normal(N_IR).tolist()
         pert = self.perturbation
         gain, noise_gain = pert.ir_gain, pert.ir_noise
+        response, far = self.ir_curve.response, self.ir_curve.far
         out = []
         for hit, n in zip(hits, noise):
-            mean, sigma = epuck.ir_response(hit[2] * reach) if hit[0] >= 0 else _FAR
+            mean, sigma = response(hit[2] * reach) if hit[0] >= 0 else far
             value = int(mean * (1.0 + sigma * noise_gain * n) * gain + 0.5)
             out.append(epuck.IR_MAX if value > epuck.IR_MAX else (0 if value < 0 else value))
         return tuple(out)

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from seeds.errors import UserError
+from sim.epuck import DEFAULT_IR_CURVE, IR_CURVES
 
 WORLDS_DIR = Path(__file__).parent / "worlds"
 
@@ -101,6 +102,7 @@ class World:
     dummies: tuple[Dummy, ...] = ()
     criteria: str = "world1"  # which column of Table 3 the GA stops on
     source: str = field(default="", compare=False)
+    ir_curve: str = DEFAULT_IR_CURVE  # the robots' IR response curve (sim/epuck.py IR_CURVES)
 
     def room_of(self, x: float, y: float) -> int | None:
         for k, room in enumerate(self.rooms):
@@ -228,6 +230,9 @@ def parse_world(doc: dict, source: str = "<world>") -> World:
     if criteria not in ("world1", "world2"):
         raise top.fail("criteria", f"{criteria!r} is not world1 or world2 (the columns of Table 3)")
     start = top.vector("start", 3)
+    ir_curve = top.get("ir_curve", DEFAULT_IR_CURVE)
+    if ir_curve not in IR_CURVES:
+        raise top.fail("ir_curve", f"{ir_curve!r} is not one of {', '.join(IR_CURVES)}")
 
     rooms = []
     for r in top.tables("rooms"):
@@ -291,7 +296,7 @@ def parse_world(doc: dict, source: str = "<world>") -> World:
     top.done()
 
     world = World(name, str(description), start, tuple(rooms), tuple(walls), tuple(doors), tuple(markers),
-                  tuple(obstacles), finish, tuple(dummies), criteria, source)
+                  tuple(obstacles), finish, tuple(dummies), criteria, source, ir_curve)
     if world.room_of(start[0], start[1]) != 0:
         raise top.fail("start", f"({start[0]}, {start[1]}) is not inside the first room")
     for i, d in enumerate(dummies):

@@ -13,7 +13,8 @@ from experiments.stats import confidence
 
 
 def _ga(q, z_t, z_s, tau):
-    return {"tau": tau, "q": q, "Z_t": z_t, "Z_s": z_s, "generations": 5, "workers": 1,
+    return {"tau": tau, "q": q, "Z_t": z_t, "Z_s": z_s, "generations": 5, "workers": 1, "criterion": 3,
+            "t_n": 2 * q - 80.0, "c_n": 10.0,
             "history": [{"generation": 0, "t_n": 900.0, "c_n": 2.0, "f_n": 902.0, "wall_s": 1.0},
                         {"generation": 1, "t_n": 2 * q, "c_n": 0.0, "f_n": 2 * q, "wall_s": 1.0}]}
 
@@ -36,6 +37,18 @@ def results(world: str, shift: float = 0.0) -> dict:
     return out
 
 
+def reevaluated(res: dict, factor: float) -> dict:
+    """A re-evaluation of every GA run of res: q `factor` times the in-GA q, all episodes completed."""
+    out = {}
+    for key, r in res.items():
+        if key.startswith("ga/"):
+            q = factor * r["q"]
+            out["reeval/" + key.removeprefix("ga/")] = {"rate": 100.0, "t": 2 * q - 80.0, "c": 10.0, "q": q,
+                                                       "q_done": q, "cv_t": 0.5, "episodes": [
+                                                           {"robot": i, "seed": 0} for i in range(5)]}
+    return out
+
+
 def test_report_tables_findings_csv_and_plots(tmp_path):
     res = results("world1")
     path = ga_report.write(tmp_path, res, "header\n")
@@ -43,7 +56,7 @@ def test_report_tables_findings_csv_and_plots(tmp_path):
     assert "| 5x5 | 4 |" in md and "(508)" in md  # Table 6's tau for 5x5 beside ours
     assert "(**99.94**)" in md  # Table 7: single-25 vs 5x5 q, bold as significant
     assert "5 failed" not in md and "6 runs, 1 failed" in md
-    assert "**holds**: multiple populations always reach Z_s = 100%" in md
+    assert "**holds**: multiple populations always reach Z_s = 100%" in md and "expected, a repeated speed" in md
     assert "**holds**: q is significantly better for the multiple populations in all three pairs" in md
     assert "**does not hold**: no significant difference in tau" not in md
     assert "World 1 against World 2" not in md  # only one world
@@ -58,6 +71,32 @@ def test_report_tables_findings_csv_and_plots(tmp_path):
     assert float(next(m for m in means if m["scenario"] == "5x5")["Z_s"]) == 100.0
     for png in ("ga-world1-boxplots.png", "ga-world1-fitness.png"):
         assert (tmp_path / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_z_means_are_compared_as_the_paper_prints_them(tmp_path):
+    res = results("world1")
+    for k, r in res.items():
+        if k.startswith("ga/world1/5x") and k.endswith("r00"):
+            r["Z_s"] = 98.4  # one run of four below 100: the means 99.6 print as 100
+    md = ga_report.write(tmp_path, res, "").read_text()
+    assert "**holds**: multiple populations always reach Z_s = 100%" in md and "(printed 100)" in md
+    assert "| 5x5 | 4 | " in md and " | 100 (100) | " in md
+
+
+def test_reevaluated_figures_beside_the_in_ga_ones_and_the_findings_on_them(tmp_path):
+    res = results("world1")
+    res |= reevaluated(res, 3.0)  # every run's q three times worse on fresh seeds
+    md = ga_report.write(tmp_path, res, "").read_text()
+    assert "Re-evaluation: each run's final five re-run on 1 fresh seeds" in md
+    assert "| 3.00 |" in md  # the ratio column
+    assert "**holds**: q is significantly better for the multiple populations in all three pairs" in md
+    re_part = md[md.index("The findings on q again"):]
+    # hand q_all is (600 + 8) / 2 = 304; three times the GA's q (450-660) is worse than it
+    assert "**does not hold**: every GA scenario has a better mean q than the hand-designed controller" in re_part
+    rows = list(csv.DictReader((tmp_path / "ga-world1-reeval.csv").open()))
+    assert len(rows) == 6 and all(float(r["ratio"]) == pytest.approx(3.0) for r in rows)
+    runs = list(csv.DictReader((tmp_path / "ga-world1-runs.csv").open()))
+    assert len(runs) == 24 and runs[0]["stop"] == "3" and float(runs[0]["re_q"]) == pytest.approx(3 * float(runs[0]["q"]))
 
 
 def test_table_8_when_both_worlds_are_in_the_out_dir(tmp_path):

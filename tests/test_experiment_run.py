@@ -34,7 +34,8 @@ def worlds(tmp_path_factory):
 
 def _ga(world, out, **kw):
     args = dict(world=str(world), repeats=2, scenarios="5x2", hand_runs=2, generations=1, out=out,
-                workers=1, seed=4, backend="local", scheduler=None, quiet=True) | kw
+                workers=1, seed=4, backend="local", scheduler=None, quiet=True, collision_rule=None, eval_repeats=1,
+                crn=False, mutation=None, reeval=2) | kw
     experiment.ga(**args)
 
 
@@ -43,15 +44,18 @@ def test_ga_experiment_end_to_end_and_rerun_is_a_no_op(worlds, tmp_path):
     _ga(worlds / "open.toml", out)
     files = sorted((out / RESULTS).rglob("*.json"))
     assert [f.relative_to(out / RESULTS).as_posix() for f in files] == [
-        "ga/open/5x2/r00.json", "ga/open/5x2/r01.json", "hand/open/h000.json", "hand/open/h001.json"]
+        "ga/open/5x2/r00.json", "ga/open/5x2/r01.json", "hand/open/h000.json", "hand/open/h001.json",
+        "reeval/open/5x2/r00.json", "reeval/open/5x2/r01.json"]
     doc = json.loads(files[0].read_text())
     r = doc["result"]
     assert doc["spec"]["scheme"] == "5x2" and r["generations"] == 1 and r["workers"] == 1 and r["tau"] > 0
     assert doc["tool_version"] == __version__
     assert r["Z_s"] == pytest.approx(100 * r["seedfile"]["metrics"]["Z_s"])
     assert (Path(r["run_dir"]) / "seeds.seed.json").is_file()
-    seeds = {json.loads(f.read_text())["spec"]["seed"] for f in files}
-    assert len(seeds) == len(files)  # distinct derived seeds
+    seeds = {json.loads(f.read_text())["spec"]["seed"] for f in files if "reeval" not in f.parts}
+    assert len(seeds) == len(files) - 2  # distinct derived seeds
+    re = json.loads(files[-1].read_text())
+    assert len(re["result"]["episodes"]) == 5 * 2 and re["spec"]["genomes"] == json.loads(files[1].read_text())["result"]["final_five"]
     md = (out / "ga-report.md").read_text()
     assert "| 5x2 | 2 |" in md and "Hand-designed controller: 2 runs" in md
     assert "--seed 4" in md and f"seedtool {__version__}" in md
@@ -61,6 +65,23 @@ def test_ga_experiment_end_to_end_and_rerun_is_a_no_op(worlds, tmp_path):
     assert {f: f.stat().st_mtime_ns for f in files} == before
     with pytest.raises(UserError, match="another configuration"):
         _ga(worlds / "open.toml", out, seed=5)
+
+
+def test_reevaluation_seeds_are_the_same_for_every_scheme_and_run(worlds, tmp_path):
+    out = tmp_path / "exp"
+    _ga(worlds / "open.toml", out, scenarios="5x2,single-5", hand_runs=0, reeval=3)
+    docs = [json.loads(f.read_text()) for f in sorted((out / RESULTS / "reeval").rglob("*.json"))]
+    assert len(docs) == 4 and {d["key"].split("/")[2] for d in docs} == {"5x2", "single-5"}
+    seeds = [d["spec"]["seeds"] for d in docs]
+    assert all(s == seeds[0] for s in seeds) and len(set(seeds[0])) == 3
+    ga_seeds = {json.loads(f.read_text())["spec"]["seed"] for f in (out / RESULTS / "ga").rglob("*.json")}
+    assert not ga_seeds & set(seeds[0])
+    for d in docs:  # per robot and seed, the summary is their mean
+        eps = d["result"]["episodes"]
+        assert len(eps) == 5 * 3 and {(e["robot"], e["seed"]) for e in eps} == {(r, k) for r in range(5) for k in range(3)}
+        assert d["result"]["t"] == pytest.approx(sum(e["t_i"] for e in eps) / len(eps))
+    md = (out / "ga-report.md").read_text()
+    assert "Re-evaluation: each run's final five re-run on 3 fresh seeds" in md and "| single-5 | r00 |" in md
 
 
 def test_killed_experiment_resumes_without_redoing_finished_runs(worlds, tmp_path):

@@ -20,9 +20,10 @@ from tiny_worlds import reachable
 BASELINE = json.loads((Path(__file__).parent / "data" / "ga-baseline.json").read_text())
 
 
-def _world(tmp_path: Path) -> Path:
+def _world(tmp_path: Path, curve: str = "webots-a") -> Path:
+    """The baseline's world; seedtool 0.1.0's IR curve was table A (sim/epuck.py WEBOTS_A)."""
     world = tmp_path / "tiny.toml"
-    world.write_text(reachable(finish_x=BASELINE["finish_x"]))
+    world.write_text(f'ir_curve = "{curve}"\n' + reachable(finish_x=BASELINE["finish_x"]))
     return world
 
 

@@ -66,10 +66,39 @@ def test_ir_reads_the_calibrated_table_at_known_distances(box, distance):
     assert box.read().prox[2] == pytest.approx(mean, abs=1.0)
 
 
-def test_ir_table_rows_and_beyond_range():
-    for d, value, sigma in epuck.IR_TABLE:
-        assert epuck.ir_response(d) == (pytest.approx(value), pytest.approx(sigma))
-    assert epuck.ir_response(0.5) == epuck.ir_response(epuck.IR_RANGE)
+@pytest.mark.parametrize("curve", sorted(epuck.IR_CURVES))
+def test_ir_curve_rows_and_beyond_range(curve):
+    for d, value, sigma in epuck.IR_CURVES[curve]:
+        assert epuck.ir_response(d, curve) == (pytest.approx(value), pytest.approx(sigma))
+    assert epuck.ir_response(0.5, curve) == epuck.ir_response(epuck.IR_RANGE, curve)
+
+
+def _distance_of(value: float, curve: str) -> float:
+    d = np.linspace(0.0, epuck.IR_RANGE, 70001)
+    return float(d[np.argmax([epuck.ir_response(x, curve)[0] < value for x in d])])
+
+
+def test_thresholds_fall_where_the_curves_put_them():
+    from seeds.antigens import COLLISION_THRESHOLD, OBSTACLE_THRESHOLD
+
+    assert _distance_of(COLLISION_THRESHOLD, "webots-a") == pytest.approx(0.0093, abs=2e-4)
+    assert _distance_of(COLLISION_THRESHOLD, "calibrated") == pytest.approx(epuck.COLLISION_DISTANCE, abs=2e-4)
+    for curve in epuck.IR_CURVES:  # "near" starts at the same distance on both
+        assert _distance_of(OBSTACLE_THRESHOLD, curve) == pytest.approx(0.034, abs=1e-3)
+
+
+def test_a_world_picks_its_ir_curve():
+    sx, sy = epuck.IR_POSITIONS[2]
+    readings = {}
+    for curve in ("webots-a", "calibrated"):
+        r = robot_in(box_world(ir_curve=curve))
+        put(r, 1.0, 0.01 + 0.015 - sy, 0.0)
+        readings[curve] = r.read().prox[2]
+        assert readings[curve] == pytest.approx(epuck.ir_response(0.015, curve)[0], abs=1.0)
+        r.close()
+    assert readings["calibrated"] > 2400 > readings["webots-a"]
+    with pytest.raises(UserError, match="ir_curve"):
+        parse_world(box_world(ir_curve="brighter"))
 
 
 def test_ir_noise_is_relative_gaussian_as_the_table_says():
