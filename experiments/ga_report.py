@@ -28,7 +28,7 @@ REPORT = "ga-report.md"
 
 
 RE_MEASURES = ("rate", "t", "c", "q", "q_done", "cv_t")  # experiments.ga.reeval_summary
-RUN_MEASURES = (*paper.MEASURES, "generations", "criterion", "t_n", "c_n")
+RUN_MEASURES = (*paper.MEASURES, "generations", "criterion", "t_n", "c_n", "sim_s")
 Q_FINDINGS = ("f_q_sig", "f_q_better_not_sig", "f_hand_multi", "f_hand_all", "f_hand_beaten", "f_hand_single_not_sig")
 
 
@@ -307,9 +307,25 @@ def _means_rows(d: Data) -> list[list]:
             ours, theirs = d.m(s, m), ref.get(s, {}).get(m)
             shown = str(printed(ours)) if m in ("Z_t", "Z_s") and ours is not None else cell(ours)
             row.append(f"{shown} ({cell(theirs, 0) if theirs is not None else '-'})")
-        row += [cell(d.m(s, "c_n")), cell(d.m(s, "generations")), _stops(d.v(s, "criterion"))]
+        row += [cell(d.m(s, "c_n")), f"{cell(d.m(s, 'generations'))} ({cell(paper_generations(d, s))})",
+                _stops(d.v(s, "criterion"))]
         rows.append(row)
     return rows
+
+
+def paper_generations(d: Data, scenario: str) -> float | None:
+    """The generations a run of the paper's took, if its robots' episodes were as long as ours: the
+    paper's tau x its simulation speed (section 3) / (robots x our mean simulated s per evaluation)."""
+    from ga.population import parse_scheme
+
+    tau = paper.MEANS.get(d.world, {}).get(scenario, {}).get("tau")
+    speed = paper.SIM_SPEED.get(d.world)
+    sims, gens = d.v(scenario, "sim_s"), d.v(scenario, "generations")
+    if tau is None or speed is None or not sims:
+        return None
+    scheme = parse_scheme(scenario)
+    per_eval = sum(sims) / (sum(gens) * scheme.populations * scheme.size)
+    return tau * speed / (scheme.populations * scheme.size * per_eval)
 
 
 def _stops(criteria: list) -> str:
@@ -375,7 +391,8 @@ def world_section(d: Data) -> str:
     if d.scenarios:
         lines.append(f"Means, ours (paper's {cite_m} in brackets); tau is wall-clock seconds of one GA run on one core; "
                      f"q = (t_n + 8 c_n)/2 of the final generation (the paper's, in-GA); Z means rounded to whole "
-                     f"per cent as the paper prints them; stop: Table 3 criterion x runs.\n")
+                     f"per cent as the paper prints them; generations: ours (the paper's, from its tau and simulation "
+                     f"speed with our mean episode length); stop: Table 3 criterion x runs.\n")
         lines.append(markdown_table(["scenario", "runs", "tau (s)", "q", "Z_t (%)", "Z_s (%)", "c_n", "generations",
                                      "stop"], _means_rows(d)))
     else:

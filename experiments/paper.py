@@ -81,6 +81,10 @@ HAND = {
     "world2": {"q": 623, "failed": 109},
 }
 
+# Section 3: "average simulation speeds of approximately 200-times real-time for World 1 and 100-times
+# real-time for World 2"; with tau (Tables 6 and 9) they give the simulated seconds of a paper's run.
+SIM_SPEED = {"world1": 200, "world2": 100}
+
 MEANS = {"world1": TABLE_6, "world2": TABLE_9}
 CONFIDENCES = {"world1": TABLE_7, "world2": TABLE_10}
 CITE_MEANS = {"world1": "Table 6", "world2": "Table 9"}

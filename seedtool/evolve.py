@@ -25,6 +25,10 @@ def evolve(
     out: Path = typer.Option(None, "--out", help="Run directory (default: runs/<world>-<scheme>-s<seed>)."),
     generations: int = typer.Option(None, "--generations", min=1, help="Cap on the generations evaluated; a capped run still exports its five fittest."),
     criteria: str = typer.Option(None, "--criteria", help="Table 3 column to stop on: world1 or world2 (default: the world's own)."),
+    collision_rule: str = typer.Option(None, "--collision-rule", help="What counts as a collision: steps, onset or contact (default: steps; docs/sim.md)."),
+    eval_repeats: int = typer.Option(None, "--eval-repeats", min=1, help="Episodes per evaluation, t_i and c_i their means (default: 1, the paper's)."),
+    crn: bool = typer.Option(None, "--crn/--no-crn", help="Common random numbers: every robot of a generation gets the same episode seeds (default: no)."),
+    mutation: str = typer.Option(None, "--mutation", help="Out-of-range mutations: reflect or clip (seedtool 0.1.0) (default: reflect)."),
     resume: Path = typer.Option(None, "--resume", help="Continue the run in this directory (killed or interrupted at any point)."),
     scheduler: str = typer.Option(None, "--scheduler", help="Evaluate on the Dask cluster at this address, e.g. tcp://host:8786 (needs the cluster extra: pip install seedtool\\[cluster]); same result as local."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No per-generation display."),
@@ -32,14 +36,18 @@ def evolve(
     """Run the long-term phase: the paper's GA in the pybullet sim (sections 4.2, 4.3, 5); writes a run
     directory ending in a seed file."""
     from ga import run as garun
+    from ga.breeding import BOUNDS, DEFAULT_BOUNDS
     from ga.population import criteria_column, parse_scheme
+    from sim.supervisor import DEFAULT_COLLISION_RULE, check_collision_rule
     from sim.world import world_spec
 
     n_workers = workers or os.cpu_count() or 1
     command = "seedtool " + shlex.join(sys.argv[1:])
     if resume is not None:
         given = [name for name, v in (("--world", world), ("--scheme", scheme), ("--seed", seed), ("--out", out),
-                                      ("--generations", generations), ("--criteria", criteria)) if v is not None]
+                                      ("--generations", generations), ("--criteria", criteria),
+                                      ("--collision-rule", collision_rule), ("--eval-repeats", eval_repeats),
+                                      ("--crn", crn), ("--mutation", mutation)) if v is not None]
         if given:
             raise UserError(f"--resume {resume}: the run keeps its own configuration; drop {', '.join(given)}")
         garun.evolve(resume, n_workers, resume=True, command=command, display=not quiet, scheduler=scheduler)
@@ -47,8 +55,17 @@ def evolve(
     scheme_obj = parse_scheme(scheme or DEFAULT_SCHEME)
     spec, name, declared = world_spec(world or DEFAULT_WORLD)
     seed = DEFAULT_SEED if seed is None else seed
+    if collision_rule is not None:
+        try:
+            check_collision_rule(collision_rule)
+        except UserError as err:
+            raise UserError(f"--collision-rule: {err}") from None
+    if mutation is not None and mutation not in BOUNDS:
+        raise UserError(f"--mutation {mutation}: expected one of {', '.join(BOUNDS)}")
     config = garun.RunConfig(world=spec, world_name=name, scheme=scheme_obj.name, seed=seed,
-                             generations=generations, criteria=criteria_column(name, criteria, declared))
+                             generations=generations, criteria=criteria_column(name, criteria, declared),
+                             collision_rule=collision_rule or DEFAULT_COLLISION_RULE, eval_repeats=eval_repeats or 1,
+                             crn=bool(crn), mutation=mutation or DEFAULT_BOUNDS)
     run_dir = out if out is not None else Path("runs") / f"{name}-{scheme_obj.name}-s{seed}"
     garun.new_run(run_dir, config, command)
     garun.evolve(run_dir, n_workers, command=command, display=not quiet, scheduler=scheduler)

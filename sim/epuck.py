@@ -77,6 +77,11 @@ class IrCurve:
 CURVES = {name: IrCurve(rows) for name, rows in IR_CURVES.items()}
 
 
+def curve(name_or_rows) -> IrCurve:
+    """A named curve of IR_CURVES, or one from a world file's own rows."""
+    return CURVES[name_or_rows] if isinstance(name_or_rows, str) else IrCurve(name_or_rows)
+
+
 def ir_response(distance: float, curve: str = DEFAULT_IR_CURVE) -> tuple[float, float]:
     """(mean raw value, noise sigma as a fraction of it) at a distance on a named curve."""
     return CURVES[curve].response(distance)

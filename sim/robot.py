@@ -55,7 +55,7 @@ class SimRobot:
         self.perturbation = perturbation or Perturbation()
         self.scene = Scene(self.world, 1 + len(self.world.dummies), gui=gui)
         self.supervisor = Supervisor(self.world, collision_rule)
-        self.ir_curve = epuck.CURVES[self.world.ir_curve]
+        self.ir_curve = epuck.curve(self.world.ir_curve)
         half = math.tan(CAMERA_FOV_RAD / 2)
         xs = [((c + 0.5) / CAMERA_WIDTH) * 2 - 1 for c in range(CAMERA_WIDTH)]
         self._cam_angles = [-math.atan(x * half) for x in xs]  # column 0 is the left edge

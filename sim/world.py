@@ -102,7 +102,7 @@ class World:
     dummies: tuple[Dummy, ...] = ()
     criteria: str = "world1"  # which column of Table 3 the GA stops on
     source: str = field(default="", compare=False)
-    ir_curve: str = DEFAULT_IR_CURVE  # the robots' IR response curve (sim/epuck.py IR_CURVES)
+    ir_curve: str | tuple = DEFAULT_IR_CURVE  # the robots' IR response: a name of sim/epuck.py IR_CURVES or rows
 
     def room_of(self, x: float, y: float) -> int | None:
         for k, room in enumerate(self.rooms):
@@ -230,9 +230,7 @@ def parse_world(doc: dict, source: str = "<world>") -> World:
     if criteria not in ("world1", "world2"):
         raise top.fail("criteria", f"{criteria!r} is not world1 or world2 (the columns of Table 3)")
     start = top.vector("start", 3)
-    ir_curve = top.get("ir_curve", DEFAULT_IR_CURVE)
-    if ir_curve not in IR_CURVES:
-        raise top.fail("ir_curve", f"{ir_curve!r} is not one of {', '.join(IR_CURVES)}")
+    ir_curve = _ir_curve(top)
 
     rooms = []
     for r in top.tables("rooms"):
@@ -303,6 +301,23 @@ def parse_world(doc: dict, source: str = "<world>") -> World:
         if world.room_of(d.start[0], d.start[1]) is None:
             raise top.fail(f"dummies[{i}].start", "is not inside any room")
     return world
+
+
+def _ir_curve(top: _Reader) -> str | tuple:
+    """A curve name, or rows [distance m, raw value, relative noise] with distances rising from 0."""
+    v = top.get("ir_curve", DEFAULT_IR_CURVE)
+    if isinstance(v, str):
+        if v not in IR_CURVES:
+            raise top.fail("ir_curve", f"{v!r} is not one of {', '.join(IR_CURVES)} (or a table of rows)")
+        return v
+    rows = v if isinstance(v, list) else []
+    ok = len(rows) >= 2 and all(
+        isinstance(r, list) and len(r) == 3 and all(not isinstance(e, bool) and isinstance(e, int | float)
+                                                    and math.isfinite(e) and e >= 0 for e in r) for r in rows)
+    if not ok or rows[0][0] != 0 or any(b[0] <= a[0] for a, b in zip(rows, rows[1:])):
+        raise top.fail("ir_curve", "must be a curve name or rows [distance, value, noise] (non-negative numbers) "
+                                   "with distances rising from 0")
+    return tuple((float(d), float(value), float(noise)) for d, value, noise in rows)
 
 
 def _centre(area) -> tuple[float, float]:

@@ -13,7 +13,7 @@ from experiments.stats import confidence
 
 
 def _ga(q, z_t, z_s, tau):
-    return {"tau": tau, "q": q, "Z_t": z_t, "Z_s": z_s, "generations": 5, "workers": 1, "criterion": 3,
+    return {"tau": tau, "q": q, "Z_t": z_t, "Z_s": z_s, "generations": 5, "workers": 1, "criterion": 3, "sim_s": 5 * 25 * 500.0,
             "t_n": 2 * q - 80.0, "c_n": 10.0,
             "history": [{"generation": 0, "t_n": 900.0, "c_n": 2.0, "f_n": 902.0, "wall_s": 1.0},
                         {"generation": 1, "t_n": 2 * q, "c_n": 0.0, "f_n": 2 * q, "wall_s": 1.0}]}
@@ -54,6 +54,7 @@ def test_report_tables_findings_csv_and_plots(tmp_path):
     path = ga_report.write(tmp_path, res, "header\n")
     md = path.read_text()
     assert "| 5x5 | 4 |" in md and "(508)" in md  # Table 6's tau for 5x5 beside ours
+    assert "| 5.0 (8.1) | 3x4 |" in md  # 508 s x 200 / (25 robots x 500 s) generations; 4 runs stopped by criterion 3
     assert "(**99.94**)" in md  # Table 7: single-25 vs 5x5 q, bold as significant
     assert "5 failed" not in md and "6 runs, 1 failed" in md
     assert "**holds**: multiple populations always reach Z_s = 100%" in md and "expected, a repeated speed" in md

@@ -30,7 +30,7 @@ ARGS = ["--scheme", "single-5", "--generations", "2", "--seed", "3"]
 
 def _evolve(world, out, workers, **kw):
     kw = {"scheme": "single-5", "seed": 3, "generations": 2, "criteria": None, "resume": None, "quiet": True,
-          "scheduler": None} | kw
+          "scheduler": None, "collision_rule": None, "eval_repeats": None, "crn": None, "mutation": None} | kw
     evolve(world=None if world is None else str(world), workers=workers, out=out, **kw)
 
 
@@ -157,6 +157,12 @@ def test_refusals(runs, tmp_path):
         _evolve(None, None, 1, scheme=None, seed=None, generations=None, resume=tmp_path)
     with pytest.raises(UserError, match="keeps its own configuration"):
         _evolve(None, None, 1, resume=runs["one"])
+    with pytest.raises(UserError, match="--collision-rule: collision rule 'bumps'"):
+        _evolve(runs["world"], tmp_path / "c", 1, collision_rule="bumps")
+    with pytest.raises(UserError, match="--mutation wrap"):
+        _evolve(runs["world"], tmp_path / "d", 1, mutation="wrap")
+    with pytest.raises(UserError, match="drop --eval-repeats"):
+        _evolve(None, None, 1, scheme=None, seed=None, generations=None, resume=runs["one"], eval_repeats=2)
     broken = tmp_path / "broken"
     broken.mkdir()
     for name in (garun.MANIFEST, garun.CHECKPOINT):
@@ -172,6 +178,18 @@ def test_refusals(runs, tmp_path):
     (broken / garun.CHECKPOINT).write_text(text[: len(text) // 2])
     with pytest.raises(UserError, match="damaged checkpoint"):
         _evolve(None, None, 1, scheme=None, seed=None, generations=None, resume=broken)
+
+
+def test_evaluation_options_reach_the_run_config(tmp_path):
+    world = tmp_path / "open.toml"
+    world.write_text(OPEN)
+    _evolve(world, tmp_path / "run", 1, generations=1, collision_rule="onset", eval_repeats=2, crn=True, mutation="clip")
+    config = json.loads((tmp_path / "run" / garun.MANIFEST).read_text())["config"]
+    assert {k: config[k] for k in ("collision_rule", "eval_repeats", "crn", "mutation")} == {
+        "collision_rule": "onset", "eval_repeats": 2, "crn": True, "mutation": "clip"}
+    _evolve(world, tmp_path / "default", 1, generations=1)
+    config = json.loads((tmp_path / "default" / garun.MANIFEST).read_text())["config"]
+    assert (config["collision_rule"], config["eval_repeats"], config["crn"], config["mutation"]) == ("steps", 1, False, "reflect")
 
 
 def test_cli_user_error_is_one_line(tmp_path):

@@ -97,8 +97,14 @@ def test_a_world_picks_its_ir_curve():
         assert readings[curve] == pytest.approx(epuck.ir_response(0.015, curve)[0], abs=1.0)
         r.close()
     assert readings["calibrated"] > 2400 > readings["webots-a"]
-    with pytest.raises(UserError, match="ir_curve"):
-        parse_world(box_world(ir_curve="brighter"))
+    own = [[0.0, 4000, 0.0], [0.03, 1000, 0.0], [0.07, 0, 0.0]]  # a user's own measured table
+    r = robot_in(box_world(ir_curve=own))
+    put(r, 1.0, 0.01 + 0.015 - sy, 0.0)
+    assert r.read().prox[2] == 2500
+    r.close()
+    for bad in ("brighter", [[0.01, 4000, 0.0], [0.07, 0, 0.0]], [[0.0, 4000, 0.0], [0.0, 10, 0.0]], [[0.0, -1, 0]]):
+        with pytest.raises(UserError, match="ir_curve"):
+            parse_world(box_world(ir_curve=bad))
 
 
 def test_ir_noise_is_relative_gaussian_as_the_table_says():
