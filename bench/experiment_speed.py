@@ -1,5 +1,5 @@
-"""Benchmark: how long `seedtool experiment ga --world world1 --repeats 10` (the default six scenarios
-and 240 hand runs) would take on this machine. Prints one JSON object.
+"""Benchmark: how long `seedtool experiment ga --world world1 --repeats 10` (the default six scenarios,
+240 hand runs and the re-evaluation of every run) would take on this machine. Prints one JSON object.
 
     python bench/experiment_speed.py --from runs/experiment-ga     # extrapolate from finished GA runs
     python bench/experiment_speed.py [--generations 2]              # run one capped run per scenario first
@@ -10,6 +10,11 @@ on the runs at hand; the generations of a full run are the mean of the finished 
 where there are some, else over all), or, with no finished run, the GA's upper bound of 32
 (Table 3, criterion 2). Hand-designed episodes are timed in-process. The machine's load average is
 printed with the figure: other processes on the cores slow every unit alike.
+
+With --from, the simulated seconds of everything the out dir holds (GA evaluations, hand episodes,
+re-evaluation episodes) are summed too, and divided by the speed timed here (and by --speed, a speed
+factor per core measured when the machine was idle, if given): the wall time the same experiment
+needs on `workers` cores running at that speed, whatever load the stored runs shared their cores with.
 """
 
 from __future__ import annotations
@@ -62,6 +67,16 @@ def hand_seconds(world: str, n: int) -> tuple[float, float]:
     return wall / n, sim_s / wall
 
 
+def stored_sim_s(out: Path, world: str) -> dict:
+    """Simulated seconds of the GA runs, hand episodes and re-evaluation episodes stored in out."""
+    from experiments.runner import Store
+
+    store = Store(out)
+    return {"ga": round(sum(r["sim_s"] for r in store.scan(f"ga/{world}").values())),
+            "hand": round(sum(r["time_s"] for r in store.scan(f"hand/{world}").values())),
+            "reeval": round(sum(e["time_s"] for r in store.scan(f"reeval/{world}").values() for e in r["episodes"]))}
+
+
 def main() -> None:
     from experiments import paper
 
@@ -73,6 +88,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=os.cpu_count())
     parser.add_argument("--generations", type=int, default=2, help="cap of the measuring runs (without --from)")
     parser.add_argument("--hand-sample", type=int, default=10, help="hand episodes timed")
+    parser.add_argument("--speed", type=float, help="a per-core speed factor to convert simulated seconds at")
     opts = parser.parse_args()
     load = os.getloadavg()
     measured_at = "from"
@@ -107,7 +123,11 @@ def main() -> None:
     total = (ga_s + opts.hand_runs * hand) / opts.workers
     upper = (sum(opts.repeats * upper_generations() * robots(s) * per_eval for s in paper.SCENARIOS)
              + opts.hand_runs * hand) / opts.workers
+    stored = stored_sim_s(source, opts.world) if opts.source is not None else None
+    at = {"speed_now": speed} | ({"speed_given": opts.speed} if opts.speed else {})
+    by_stored = {k: round(sum(stored.values()) / (v * opts.workers)) for k, v in at.items()} if stored else None
     print(json.dumps({
+        "stored_sim_s": stored, "wall_s_of_stored_sim_s": by_stored,
         "world": opts.world, "repeats": opts.repeats, "hand_runs": opts.hand_runs, "workers": opts.workers,
         "measured": measured_at if opts.source is None else f"{len(runs)} runs in {source}",
         "finished_runs": len(finished), "s_per_robot_evaluation": round(per_eval, 3),

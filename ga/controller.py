@@ -21,12 +21,15 @@ class GAController:
     """implements seeds.loop.Controller; `behaviours` and `L` are the robot's array after the run."""
 
     def __init__(self, behaviours: Sequence[Behaviour | None], rng: np.random.Generator,
-                 L: Sequence[int] | None = None) -> None:
+                 L: Sequence[int] | None = None, wheel_rng: np.random.Generator | None = None) -> None:
+        """rng draws new behaviours; wheel_rng (default: rng) the wander types' per-step draws, kept
+        apart only to measure which randomness source matters (bench/ga_noise.py)."""
         if len(behaviours) != N_ANTIGENS:
             raise ValueError(f"expected {N_ANTIGENS} behaviours, got {len(behaviours)}")
         self.behaviours: list[Behaviour | None] = list(behaviours)
         self.L: list[int] = list(L) if L is not None else [0] * N_ANTIGENS
         self.rng = rng
+        self.wheel_rng = rng if wheel_rng is None else wheel_rng
         self.replacements = 0
         self._prev: Sensed | None = None
         self._since = 0.0  # when the current antigen was first sensed in this unbroken stretch
@@ -54,4 +57,4 @@ class GAController:
             self.L[j] = 0
         self._prev = sensed
         marker_x = sensed.marker.x if sensed.marker is not None else None
-        return wheels(self.behaviours[j], marker_x, self.rng)
+        return wheels(self.behaviours[j], marker_x, self.wheel_rng)
