@@ -128,7 +128,7 @@ def ga(
     header = _header("ga", store, n, backend, seed, f"Each GA run used {exp.GA_WORKERS_PER_RUN} evaluation "
                      f"worker (tau depends on it).{' Generations capped at ' + str(generations) + '.' if generations else ''}"
                      f" Collision rule {rule}; {eval_repeats} episode(s) per evaluation"
-                     f"{', common random numbers' if crn else ''}; mutations {options.mutation}ed; "
+                     f"{', common random numbers' if crn else ''}; mutations beyond Table 2: {options.mutation}; "
                      f"re-evaluation on {options.reeval} seeds.")
     path = ga_report.write(store.out, results, header)
     typer.echo(f"report: {path}")
