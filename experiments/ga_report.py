@@ -473,6 +473,11 @@ def table_8(w1: Data, w2: Data) -> tuple[str, list[list]]:
         md += markdown_table(["scenario", "tau", "q", "Z_t", "Z_s"], rows) + "\n"
     for text, cite, holds, detail in cross_findings(w1, w2):
         md += f"- **{MARK[holds]}**: {text} ({cite}). Ours: {detail}.\n"
+    if w1.has_reeval and w2.has_reeval:
+        md += "\nOn the re-evaluated q (hand-designed: q_all, penalties included):\n\n"
+        for text, cite, holds, detail in cross_findings(w1.reevaluated_view, w2.reevaluated_view):
+            if "quality" in text or "hand-designed" in text:
+                md += f"- **{MARK[holds]}**: {text} ({cite}). Re-evaluated: {detail}.\n"
     return md + "\n", csv_rows
 
 

@@ -108,6 +108,11 @@ def test_table_8_when_both_worlds_are_in_the_out_dir(tmp_path):
     assert "**holds**: World 2 is harder for the hand-designed controller" not in md  # same failure rate here
     rows = list(csv.DictReader((tmp_path / "ga-world1-vs-world2.csv").open()))
     assert len(rows) == 6 and all(float(r["tau"]) > 99 for r in rows)
+    w1, w2 = results("world1"), results("world2", shift=200.0)
+    res = w1 | w2 | reevaluated(w1, 3.0) | reevaluated(w2, 1.0)  # re-evaluated, World 1 is the worse
+    md = ga_report.write(tmp_path, res, "").read_text()
+    re_part = md[md.index("On the re-evaluated q"):]
+    assert "**does not hold**: World 2 gives lower-quality solutions" in re_part
 
 
 def test_partial_results_give_partial_findings(tmp_path):
