@@ -30,6 +30,7 @@ REPORT = "ga-report.md"
 RE_MEASURES = ("rate", "t", "c", "q", "q_done", "cv_t")  # experiments.ga.reeval_summary
 RUN_MEASURES = (*paper.MEASURES, "generations", "criterion", "t_n", "c_n", "sim_s")
 Q_FINDINGS = ("f_q_sig", "f_q_better_not_sig", "f_hand_multi", "f_hand_all", "f_hand_beaten", "f_hand_single_not_sig")
+TAU_FINDINGS = ("f_tau_same", "f_25_50_tau_only", "f_25_50_zt_only", "f_5_10_same")
 
 
 def duplicate_speed_chance(group: int = FINAL_FIVE) -> tuple[float, float]:
@@ -85,6 +86,15 @@ class Data:
         for s in view.scenarios:
             view.values[s]["q"] = self.re[s]["q"] if len(self.re[s]["q"]) == len(self.values[s]["q"]) else []
         view.hand_q = [quality(r["t_i"], r["collisions"]) for r in self.hand]
+        return view
+
+    @property
+    def work_view(self) -> Data:
+        """tau replaced by each run's simulated seconds: the GA's work, whatever the machine's load
+        (wall time on shared cores mixes the two; the paper's tau x its speed is the same quantity)."""
+        view = Data.__new__(Data)
+        view.__dict__.update(self.__dict__)
+        view.values = {s: dict(v, tau=v["sim_s"]) for s, v in self.values.items()}
         return view
 
     @property
@@ -307,7 +317,9 @@ def _means_rows(d: Data) -> list[list]:
             ours, theirs = d.m(s, m), ref.get(s, {}).get(m)
             shown = str(printed(ours)) if m in ("Z_t", "Z_s") and ours is not None else cell(ours)
             row.append(f"{shown} ({cell(theirs, 0) if theirs is not None else '-'})")
-        row += [cell(d.m(s, "c_n")), f"{cell(d.m(s, 'generations'))} ({cell(paper_generations(d, s))})",
+        tau, speed = ref.get(s, {}).get("tau"), paper.SIM_SPEED.get(d.world)
+        sim_k = f"{cell(d.m(s, 'sim_s') / 1000)} ({cell(tau * speed / 1000, 0) if tau and speed else '-'})"
+        row += [sim_k, cell(d.m(s, "c_n")), f"{cell(d.m(s, 'generations'))} ({cell(paper_generations(d, s))})",
                 _stops(d.v(s, "criterion"))]
         rows.append(row)
     return rows
@@ -391,10 +403,11 @@ def world_section(d: Data) -> str:
     if d.scenarios:
         lines.append(f"Means, ours (paper's {cite_m} in brackets); tau is wall-clock seconds of one GA run on one core; "
                      f"q = (t_n + 8 c_n)/2 of the final generation (the paper's, in-GA); Z means rounded to whole "
-                     f"per cent as the paper prints them; generations: ours (the paper's, from its tau and simulation "
-                     f"speed with our mean episode length); stop: Table 3 criterion x runs.\n")
-        lines.append(markdown_table(["scenario", "runs", "tau (s)", "q", "Z_t (%)", "Z_s (%)", "c_n", "generations",
-                                     "stop"], _means_rows(d)))
+                     f"per cent as the paper prints them; simulated ks: thousands of simulated seconds per run (the paper's "
+                     f"tau x its simulation speed, section 3); generations: ours (the paper's, from that and our mean "
+                     f"episode length); stop: Table 3 criterion x runs.\n")
+        lines.append(markdown_table(["scenario", "runs", "tau (s)", "q", "Z_t (%)", "Z_s (%)", "simulated ks",
+                                     "c_n", "generations", "stop"], _means_rows(d)))
     else:
         lines.append("No GA runs in this world yet.\n")
     if d.hand:
@@ -427,6 +440,14 @@ def world_section(d: Data) -> str:
         for text, cite, holds, detail in again:
             lines.append(f"- **{MARK[holds]}**: {text} ({cite}). Re-evaluated: {detail}.")
     if d.scenarios:
+        work = d.work_view
+        again = [(text, cite, *check(work)) for text, cite, check in WORLD_FINDINGS.get(name, [])
+                 if check.__name__ in TAU_FINDINGS]
+        lines.append("\nThe findings on tau again, on each run's simulated seconds (the GA's work; wall time on "
+                     "shared cores also measures the load; the paper's tau x its simulation speed is the same "
+                     "quantity):\n")
+        for text, cite, holds, detail in again:
+            lines.append(f"- **{MARK[holds]}**: {text} ({cite}). Simulated seconds: {detail}.")
         lines.append(f"\nPlots: `ga-{name}-boxplots.png`, `ga-{name}-fitness.png`.\n")
     return "\n".join(lines) + "\n"
 

@@ -55,6 +55,9 @@ def test_report_tables_findings_csv_and_plots(tmp_path):
     md = path.read_text()
     assert "| 5x5 | 4 |" in md and "(508)" in md  # Table 6's tau for 5x5 beside ours
     assert "| 5.0 (8.1) | 3x4 |" in md  # 508 s x 200 / (25 robots x 500 s) generations; 4 runs stopped by criterion 3
+    assert "| 62.5 (102) |" in md  # simulated ks per run beside the paper's tau x 200
+    work = md[md.index("The findings on tau again"):]  # every run did the same work here
+    assert "**holds**: no significant difference in tau between single and multiple" in work
     assert "(**99.94**)" in md  # Table 7: single-25 vs 5x5 q, bold as significant
     assert "5 failed" not in md and "6 runs, 1 failed" in md
     assert "**holds**: multiple populations always reach Z_s = 100%" in md and "expected, a repeated speed" in md
