@@ -15,7 +15,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import stat
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -24,11 +23,11 @@ from typing import Any, Literal
 import msgpack
 import numpy as np
 
-from seeds import __version__
+from seeds import MAX_SEED, __version__
 from seeds.antigens import ANTIGEN_NAMES, N_ANTIGENS, Antigen
 from seeds.behaviours import ATTRIBUTES, LIMITS, Behaviour, BehaviourType, Side, random_behaviour
 from seeds.errors import UserError
-from seeds.files import write_atomic
+from seeds.files import FileRefused, read_bounded, show, write_atomic
 
 FORMAT = "seedtool.seed"
 VERSION = 1
@@ -212,23 +211,11 @@ def _sniff(data: bytes, encoding: Encoding) -> str | None:
 # Checking: plain structure -> SeedFile, collecting every problem on the way
 
 
-_SHOW_CHARS = 60  # a value quoted in a message is cut to this, so a hostile file cannot flood the output
-
-
 def _show(value: Any) -> str:
+    """A value for a message, cut short (seeds.files.show), in JSON's words for containers."""
     if isinstance(value, _NonFinite):
-        return value.text
-    if isinstance(value, str) and len(value) > _SHOW_CHARS:
-        return json.dumps(value[:_SHOW_CHARS], ensure_ascii=False)[:-1] + '..."'
-    if value is None or isinstance(value, bool | str):
-        return json.dumps(value, ensure_ascii=False)
-    if isinstance(value, int | float):
-        return repr(value)
-    if isinstance(value, dict):
-        return "an object"
-    if isinstance(value, list):
-        return "a list"
-    return f"a {type(value).__name__} value"
+        return show(value.text)[1:-1]
+    return show(value, table="an object", array="a list")
 
 
 class _Checker:
@@ -272,10 +259,10 @@ class _Checker:
         lo = -_INT_BOUND if lo is None else lo
         hi = _INT_BOUND - 1 if hi is None else hi
         if value < lo:
-            self.bad(path, f"{value} is below {lo}")
+            self.bad(path, f"{_show(value)} is below {lo}")
             return None
         if value > hi:
-            self.bad(path, f"{value} is above {hi}")
+            self.bad(path, f"{_show(value)} is above {hi}")
             return None
         return value
 
@@ -286,7 +273,7 @@ class _Checker:
             self.bad(path, f"{_show(value)} is not a number")
             return None
         if lo is not None and value < lo:
-            self.bad(path, f"{value} is below {lo}")
+            self.bad(path, f"{_show(value)} is below {lo}")
             return None
         return float(value)
 
@@ -337,7 +324,7 @@ class _Checker:
         got = {
             "world": lambda v, q: self.str_(v, q, nonempty=True),
             "scheme": lambda v, q: self.str_(v, q, nonempty=True),
-            "seed": lambda v, q: self.int_(v, q, lo=0),
+            "seed": lambda v, q: self.int_(v, q, lo=0, hi=MAX_SEED),
             "generations": lambda v, q: self.int_(v, q, lo=0),
             "criterion": lambda v, q: None if v is None else self.int_(v, q, lo=1, hi=N_CRITERIA),
             "tool_version": lambda v, q: self.str_(v, q, nonempty=True),
@@ -489,20 +476,13 @@ def _encoding_of(path: Path) -> Encoding | None:
 
 def _read(path: str | os.PathLike) -> tuple[bytes | None, Encoding | None, list[str]]:
     """The bytes and encoding of a seed file, or the problem that stops it being read."""
-    path = Path(path)
     try:
-        st = path.stat()  # before opening: a FIFO would block, an oversized file is never read
-        if not stat.S_ISREG(st.st_mode):
-            return None, None, ["not a regular file"]
-        encoding = _encoding_of(path)
-        if encoding is None:
-            return None, None, [_SUFFIX_PROBLEM.format(path.suffix or "(none)")]
-        if st.st_size > MAX_BYTES:
-            return None, None, [f"{st.st_size} bytes is above the limit of {MAX_BYTES} bytes"]
-        with open(path, "rb") as f:
-            data = f.read(MAX_BYTES + 1)  # a file that grew meanwhile is still caught by _parse
-    except OSError as err:
-        return None, None, [f"cannot read: {err.strerror or err}"]
+        data = read_bounded(path, MAX_BYTES)  # a FIFO, a directory or an oversized file is never read
+    except FileRefused as err:
+        return None, None, [err.problem]
+    encoding = _encoding_of(Path(path))
+    if encoding is None:
+        return None, None, [_SUFFIX_PROBLEM.format(Path(path).suffix or "(none)")]
     return data, encoding, []
 
 

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import functools
+import signal
 import sys
+import threading
 
 import typer
 
@@ -32,7 +35,7 @@ def _root(
 
 
 def _register() -> None:
-    from seedtool import bench, evolve, experiment, run, serial_cmd, validate, world, zenoh_cmd
+    from seedtool import bench, evolve, experiment, mock_cmd, run, serial_cmd, validate, world, zenoh_cmd
 
     app.command("validate")(validate.validate)
     app.command("evolve")(evolve.evolve)
@@ -43,6 +46,7 @@ def _register() -> None:
     app.command("serve")(zenoh_cmd.serve)
     mock_app = typer.Typer(no_args_is_help=True, help="Hardware-in-the-loop e-pucks backed by the simulator.")
     mock_app.command("serial")(serial_cmd.mock_serial)
+    mock_app.command("wifi")(mock_cmd.mock_wifi)
     mock_app.command("zenoh")(zenoh_cmd.mock_zenoh)
     app.add_typer(mock_app, name="mock")
     app.add_typer(experiment.app, name="experiment")
@@ -51,10 +55,22 @@ def _register() -> None:
 _register()
 
 
+@functools.cache
+def _command():
+    """The click command typer builds from the app (once: building it costs more than most commands)."""
+    return typer.main.get_command(app)
+
+
+def _terminate(signum, frame) -> None:
+    raise KeyboardInterrupt  # SIGTERM ends a command like Ctrl-C: its cleanup and summary still run
+
+
 def main() -> None:
     """Entry point: user errors become one line on stderr and exit status 2, never a traceback."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminate)
     try:
-        code = app(standalone_mode=False)
+        code = _command()(prog_name="seedtool", standalone_mode=False)
         if code == 130:  # typer's own exit for Ctrl-C
             print("seedtool: interrupted", file=sys.stderr)
         sys.exit(code if isinstance(code, int) else 0)
@@ -73,8 +89,15 @@ def main() -> None:
         print("seedtool: interrupted", file=sys.stderr)
         sys.exit(130)
     except Exception as err:
-        # Usage errors (unknown option, missing argument) come from the click that typer bundles.
+        # Usage errors (unknown option, missing argument, a value out of range) come from the click
+        # that typer bundles: one line like every other user error, help asked for as it comes.
         if callable(getattr(err, "show", None)) and isinstance(getattr(err, "exit_code", None), int):
-            err.show()
+            ctx = getattr(err, "ctx", None)
+            if not callable(getattr(err, "format_message", None)) or type(err).__name__ == "NoArgsIsHelpError":
+                err.show()
+            else:
+                where = ctx.command_path if ctx is not None else "seedtool"
+                message = " ".join(err.format_message().split())
+                print(f"seedtool: error: {message} (see {where} --help)", file=sys.stderr)
             sys.exit(err.exit_code)
         raise

@@ -11,12 +11,13 @@ from pathlib import Path
 
 import typer
 
-from seeds import __version__
+from seeds import MAX_SEED, __version__
 from seeds.errors import UserError
 
 app = typer.Typer(no_args_is_help=True, help="The paper's experiments and the immune-network trials.")
 
 DEFAULT_SEED = 0
+MAX_REPEATS = 10_000  # our choice: runs or episodes per scenario, condition or level (the paper's most is 240)
 
 _OUT = "Experiment directory; re-run with the same one to resume (default: runs/experiment-<kind>)."
 _WORKERS = "Units run side by side (local processes or LocalCluster workers) (default: the number of CPUs)."
@@ -31,6 +32,10 @@ def _common(out: Path | None, kind: str, workers: int | None, backend: str, sche
         backend = "dask"
     if backend not in BACKENDS:
         raise UserError(f"--backend {backend}: expected one of {', '.join(BACKENDS)}")
+    from ga.evaluate import MAX_WORKERS
+
+    if workers is not None and workers > MAX_WORKERS:
+        raise UserError(f"--workers {workers}: at most {MAX_WORKERS} local worker processes")
     out = out or Path("runs") / f"experiment-{kind}"
     return Store(out), workers or os.cpu_count() or 1, backend
 
@@ -79,18 +84,18 @@ def _split(text: str | None, default, what: str) -> list[str]:
 @app.command("ga")
 def ga(
     world: str = typer.Option("world1", "--world", help="world1, world2 or a .toml world file."),
-    repeats: int = typer.Option(None, "--repeats", min=0, help="GA runs per scenario (default: 10, section 5.1); 0: only the hand runs."),
+    repeats: int = typer.Option(None, "--repeats", min=0, max=MAX_REPEATS, help="GA runs per scenario (default: 10, section 5.1); 0: only the hand runs."),
     scenarios: str = typer.Option(None, "--scenarios", help="Comma-separated schemes (default: single-25,single-40,single-50,5x5,5x8,5x10)."),
-    hand_runs: int = typer.Option(None, "--hand-runs", min=0, help="Hand-designed controller runs (default: 240, section 5.1)."),
+    hand_runs: int = typer.Option(None, "--hand-runs", min=0, max=MAX_REPEATS, help="Hand-designed controller runs (default: 240, section 5.1)."),
     generations: int = typer.Option(None, "--generations", min=1, help="Cap on each GA run's generations (not the paper's; for quick checks)."),
     out: Path = typer.Option(None, "--out", help=_OUT),
     workers: int = typer.Option(None, "--workers", min=1, help=_WORKERS),
-    seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, help="Seed every run's seed is derived from."),
+    seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, max=MAX_SEED, help="Seed every run's seed is derived from."),
     collision_rule: str = typer.Option(None, "--collision-rule", help="What counts as a collision: steps, onset or contact (default: steps; docs/sim.md)."),
     eval_repeats: int = typer.Option(1, "--eval-repeats", min=1, help="Episodes per GA evaluation, t and c their means (default: 1, the paper's)."),
     crn: bool = typer.Option(False, "--crn", help="Common random numbers: every robot of a generation gets the same episode seeds."),
     mutation: str = typer.Option(None, "--mutation", help="Out-of-range mutations: reflect or clip (seedtool 0.1.0) (default: reflect)."),
-    reeval: int = typer.Option(None, "--reeval", min=0, help="Fresh seeds each run's final five are re-run on (default: 20); 0: none."),
+    reeval: int = typer.Option(None, "--reeval", min=0, max=MAX_REPEATS, help="Fresh seeds each run's final five are re-run on (default: 20); 0: none."),
     backend: str = typer.Option("local", "--backend", help=_BACKEND),
     scheduler: str = typer.Option(None, "--scheduler", help=_SCHEDULER),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No line per finished run."),
@@ -101,6 +106,7 @@ def ga(
     from experiments import ga_report, paper
     from experiments.runner import run_units
     from ga.breeding import BOUNDS, DEFAULT_BOUNDS
+    from ga.evaluate import MAX_EVAL_REPEATS
     from ga.population import parse_scheme
     from sim.supervisor import DEFAULT_COLLISION_RULE, check_collision_rule
 
@@ -108,6 +114,8 @@ def ga(
         names = [parse_scheme(s).name for s in _split(scenarios, paper.SCENARIOS, "--scenarios")]
     except UserError as err:
         raise UserError(f"--scenarios: {err}".replace("--scheme ", "")) from None
+    if eval_repeats > MAX_EVAL_REPEATS:
+        raise UserError(f"--eval-repeats {eval_repeats}: at most {MAX_EVAL_REPEATS}")
     try:
         rule = check_collision_rule(collision_rule or DEFAULT_COLLISION_RULE)
     except UserError as err:
@@ -144,13 +152,13 @@ def _trial_conditions(given: list[str] | None):
 
 @app.command("ais")
 def ais(
-    repeats: int = typer.Option(None, "--repeats", min=1, help="Episodes per condition and world (default: 20)."),
+    repeats: int = typer.Option(None, "--repeats", min=1, max=MAX_REPEATS, help="Episodes per condition and world (default: 20)."),
     worlds: str = typer.Option(None, "--worlds", help="Comma-separated worlds (default: world1,world2,world3)."),
     seeds: list[str] = typer.Option(None, "--seeds", help="NAME=FILE: run this seed file as seeded-NAME (repeatable) "
                                     "(default: seeds/reference/world1-5x5 and world2-5x5)."),
     out: Path = typer.Option(None, "--out", help=_OUT),
     workers: int = typer.Option(None, "--workers", min=1, help=_WORKERS),
-    seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, help="Seed every episode's seed is derived from."),
+    seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, max=MAX_SEED, help="Seed every episode's seed is derived from."),
     backend: str = typer.Option("local", "--backend", help=_BACKEND),
     scheduler: str = typer.Option(None, "--scheduler", help=_SCHEDULER),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No line per finished episode."),
@@ -160,9 +168,10 @@ def ais(
     from experiments import ais as exp
     from experiments.runner import run_units
 
+    chosen = _split(worlds, exp.WORLDS, "--worlds")
     store, n, backend = _common(out, "ais", workers, backend, scheduler)
     conds, notes = _trial_conditions(seeds)
-    units = exp.units("ais", _split(worlds, exp.WORLDS, "--worlds"), conds, repeats or exp.REPEATS, seed)
+    units = exp.units("ais", chosen, conds, repeats or exp.REPEATS, seed)
     run_units(units, store, backend=backend, workers=n, scheduler=scheduler, progress=_progress(quiet, _episode_line))
     path = exp.write_report(store.out, store.scan("ais"), _header("ais", store, n, backend, seed), notes)
     typer.echo(f"report: {path}")
@@ -170,14 +179,14 @@ def ais(
 
 @app.command("gap")
 def gap(
-    repeats: int = typer.Option(None, "--repeats", min=1, help="Episodes per controller and level (default: 10)."),
+    repeats: int = typer.Option(None, "--repeats", min=1, max=MAX_REPEATS, help="Episodes per controller and level (default: 10)."),
     world: str = typer.Option(None, "--world", help="World (default: world1)."),
     levels: str = typer.Option(None, "--levels", help="Comma-separated perturbation levels (default: all; see docs/experiments.md)."),
     seeds: list[str] = typer.Option(None, "--seeds", help="NAME=FILE: run this seed file as seeded-NAME (repeatable) "
                                     "(default: seeds/reference/world1-5x5 and world2-5x5)."),
     out: Path = typer.Option(None, "--out", help=_OUT),
     workers: int = typer.Option(None, "--workers", min=1, help=_WORKERS),
-    seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, help="Seed every episode's seed is derived from."),
+    seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, max=MAX_SEED, help="Seed every episode's seed is derived from."),
     backend: str = typer.Option("local", "--backend", help=_BACKEND),
     scheduler: str = typer.Option(None, "--scheduler", help=_SCHEDULER),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No line per finished episode."),
@@ -200,3 +209,62 @@ def gap(
     run_units(units, store, backend=backend, workers=n, scheduler=scheduler, progress=_progress(quiet, _episode_line))
     path = exp.write_report(store.out, store.scan("gap"), _header("gap", store, n, backend, seed), notes)
     typer.echo(f"report: {path}")
+
+
+@app.command("adapt")
+def adapt(
+    repeats: int = typer.Option(None, "--repeats", min=1, max=MAX_REPEATS, help="Episodes per situation and controller (default: 20)."),
+    situations: str = typer.Option(None, "--situations", help="Comma-separated situations (default: all; see "
+                                   "docs/runtime.md)."),
+    seeds: list[str] = typer.Option(None, "--seeds", help="NAME=FILE: the seed file for source NAME, world1 or "
+                                    "world2 (default: seeds/reference/<NAME>-5x5.seed.json)."),
+    config: Path = typer.Option(None, "--config", help="TOML file overriding the network constants "
+                                "(docs/runtime.md); recorded in every episode, so use another --out."),
+    picture: str = typer.Option("trap-world2-seeds", "--picture", help="Situation of the one-run picture "
+                                "(full network, episode 0), or none (default: trap-world2-seeds)."),
+    out: Path = typer.Option(None, "--out", help=_OUT),
+    workers: int = typer.Option(None, "--workers", min=1, help=_WORKERS),
+    seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, max=MAX_SEED, help="Seed every episode's seed is derived from."),
+    backend: str = typer.Option("local", "--backend", help=_BACKEND),
+    scheduler: str = typer.Option(None, "--scheduler", help=_SCHEDULER),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No line per finished episode."),
+) -> None:
+    """Where adaptation matters: seeds in other worlds, under the reality gap, sabotaged, and in a trap
+    world; the full network against RL only, frozen concentrations, the stall mimic, unseeded and hand."""
+    from ais_runtime.config import NetworkConfig, load_config
+    from experiments import adapt as exp
+    from experiments.ais import seed_sources, warn
+    from experiments.runner import run_units
+
+    names = _split(situations, [s.name for s in exp.SITUATIONS], "--situations")
+    unknown = [n for n in names if n not in exp.BY_NAME]
+    if unknown:
+        raise UserError(f"--situations: unknown situation {unknown[0]!r}; known: {', '.join(exp.BY_NAME)}")
+    if picture != "none" and picture not in exp.BY_NAME:
+        raise UserError(f"--picture {picture!r}: not a situation; known: none, {', '.join(exp.BY_NAME)}")
+    sources, notes = seed_sources(seeds)
+    chosen = [exp.BY_NAME[n] for n in names]
+    for sit in [s for s in chosen if s.source not in sources]:
+        notes.append(f"{sit.name}: no seeds for {sit.source}; not run")
+    chosen = [s for s in chosen if s.source in sources]
+    warn(notes)
+    defaults = NetworkConfig().to_dict()
+    changed = {k: v for k, v in load_config(config).to_dict().items() if v != defaults[k]} or None
+    store, n, backend = _common(out, "adapt", workers, backend, scheduler)
+    units = exp.units(chosen, sources, repeats or exp.REPEATS, seed, changed)
+    began = time.perf_counter()
+    run_units(units, store, backend=backend, workers=n, scheduler=scheduler, progress=_progress(quiet, _episode_line))
+    wall = time.perf_counter() - began
+    results = store.scan(exp.TRIAL)
+    sim_s = sum(results[u.key]["time_s"] for u in units if u.key in results)
+    extra = (f"Network constants changed from the defaults: {changed}. " if changed else "") + (
+             f"This invocation: {len(units)} episodes ({sim_s:.0f} simulated s) in {wall:.0f} s wall, "
+             f"{sim_s / max(wall, 1e-9):.0f}x real time on {n} workers (finished episodes of an earlier "
+             f"invocation are not re-run and cost nothing here).")
+    path = exp.write_report(store.out, results, chosen, _header("adapt", store, n, backend, seed, extra), notes)
+    typer.echo(f"report: {path}")
+    sit = exp.BY_NAME.get(picture)
+    if sit in chosen:
+        unit = next(u for u in units if u.key == f"{exp.TRIAL}/{sit.name}/none/e000")
+        exp.draw_run(store.out / exp.PICTURE, unit.spec, f"{sit.name}, full network, episode 0")
+        typer.echo(f"picture: {store.out / exp.PICTURE}")

@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import json
 import logging
-import re
 import signal
 import sys
 from pathlib import Path
 
 import typer
 
+from seeds import MAX_SEED
 from seeds.errors import UserError
-from seeds.robot import IR_PERIOD_S
 
 DEFAULT_NAME = "epuck"
 
@@ -22,15 +21,10 @@ _ENDPOINT_HELP = "a zenoh endpoint such as tcp/192.168.1.20:7447; repeat for mor
 
 
 def _pace(clock: str) -> float:
-    """--clock -> the least wall time between two steps."""
-    if clock == "lockstep":
-        return 0.0
-    if clock == "realtime":
-        return IR_PERIOD_S
-    m = re.fullmatch(r"x(\d+(?:\.\d*)?)", clock)
-    if m and float(m.group(1)) > 0:
-        return IR_PERIOD_S / float(m.group(1))
-    raise UserError(f"--clock {clock!r}: expected lockstep, realtime or xN (e.g. x4)")
+    """--clock -> the least wall time between two steps (0 in lock step), parsed as every mock parses it."""
+    from bridge.mock_link import Clock
+
+    return Clock.parse(clock).interval_s or 0.0
 
 
 def _serve(robot_spec: str, name: str, zenoh_config: Path | None, listen: list[str] | None,
@@ -40,13 +34,13 @@ def _serve(robot_spec: str, name: str, zenoh_config: Path | None, listen: list[s
 
     Keys(name)  # check the name before opening the robot
     pace = _pace(clock)
-    kind = robot_spec.partition(":")[0]
+    kind = robot_spec.partition(":")[0].partition(",")[0]
     if kind == "zenoh":
-        raise UserError(f"--robot {robot_spec}: already on zenoh; serve a sim:WORLD or serial:PORT robot")
+        raise UserError(f"--robot {robot_spec}: already on zenoh; serve a sim, serial, wifi or pipuck robot")
     if kind != "sim" and pace > 0:
         raise UserError(f"--clock {clock}: only a sim robot is paced; a {kind} robot keeps its own time")
-    if seed < 0:
-        raise UserError(f"--seed {seed}: must be >= 0")
+    if not 0 <= seed <= MAX_SEED:
+        raise UserError(f"--seed {seed}: must be 0-{MAX_SEED}")
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="seedtool serve: %(message)s")
     robot = open_robot(robot_spec, seed=seed, gui=gui)
 
@@ -61,7 +55,7 @@ def _serve(robot_spec: str, name: str, zenoh_config: Path | None, listen: list[s
 
 
 def serve(
-    robot: str = typer.Option("sim:world1", "--robot", help="The robot to serve: serial:PORT or sim:WORLD."),
+    robot: str = typer.Option("sim:world1", "--robot", help="The robot to serve: sim:WORLD, serial:PORT, wifi:HOST[:PORT] or pipuck[:BUS][,OPTIONS] (as for run)."),
     name: str = typer.Option(DEFAULT_NAME, "--name", help="Its name on zenoh: hosts drive it as --robot zenoh:NAME."),
     zenoh_config: Path = typer.Option(None, "--zenoh-config", help="A zenoh JSON5 config file (default: "
                                       "$ZENOH_CONFIG, else loopback only, tcp/127.0.0.1:7447)."),

@@ -19,7 +19,8 @@ from seeds.seedfile import EXAMPLE, Antibody, Provenance, SeedFile, now, save
 SEEDTOOL = Path(sys.executable).with_name("seedtool")
 needs_sim = pytest.mark.skipif(importlib.util.find_spec("pybullet") is None or
                                importlib.util.find_spec("sim.robot") is None, reason="the simulator is missing")
-REQUIRED = {"completed", "time_s", "collisions", "doors", "q", "switches", "seed", "tool_version"}
+REQUIRED = {"completed", "time_s", "collisions", "doors", "q", "stalls", "stalled_s", "switches", "recruitments", "seed",
+            "tool_version"}
 L_, R_ = Side.LEFT, Side.RIGHT
 
 
@@ -143,8 +144,8 @@ def test_json_summary_and_step_log(tmp_path, good_seeds):
     steps = [json.loads(line) for line in (tmp_path / "out" / "steps.jsonl").read_text().splitlines()]
     assert len(steps) == result["steps"] > 100
     for row in steps:
-        assert {"t", "antigen", "chosen", "activation", "concentration", "reward"} <= set(row)
-        assert row["chosen"][0] == row["antigen"] and len(row["activation"]) == 5
+        assert {"t", "antigen", "chosen", "candidates", "activation", "concentration", "reward"} <= set(row)
+        assert row["candidates"][0] == row["chosen"][0] * 5 + row["chosen"][1] and len(row["activation"]) == 5
     assert steps[0]["reward"] is None and all(isinstance(r["reward"], int) for r in steps[1:])
     assert (tmp_path / "out" / "trajectory.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # same seed, same run: the summary and every logged step
@@ -157,7 +158,8 @@ def test_json_summary_and_step_log(tmp_path, good_seeds):
 
 @needs_sim
 @pytest.mark.parametrize("args", [
-    ("--ablation", "idiotypic-off"), ("--ablation", "frozen"), ("--ablation", "unseeded"), ("--controller", "hand"),
+    ("--ablation", "idiotypic-off"), ("--ablation", "frozen"), ("--ablation", "mimic"), ("--ablation", "unseeded"),
+    ("--controller", "hand"),
 ])
 def test_ablations_and_hand_controller_run(tmp_path, args):
     result = one_json(seedtool("run", "--json", *args, "--max-time", "10", "--out", "o", cwd=tmp_path))
@@ -188,19 +190,130 @@ def test_reaches_the_finish_of_world1(tmp_path, good_seeds):
 def test_ctrl_c_stops_cleanly_and_keeps_the_log(tmp_path):
     import signal
 
-    proc = subprocess.Popen([str(SEEDTOOL), "run", "--controller", "hand", "--out", "o"], cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            # a background job inherits SIGINT ignored; a user's terminal does not
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    try:
-        for line in proc.stderr:  # the run announces itself once the robot is open
-            if line.startswith("seedtool run: hand on sim:world1"):
-                break
+    from spawned import Spawned
+
+    with Spawned([str(SEEDTOOL), "run", "--controller", "hand", "--out", "o"], cwd=tmp_path) as proc:
+        proc.until("seedtool run: hand on sim:world1", "err")  # the run announces itself once the robot is open
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        proc.kill()
-    assert "Traceback" not in err
-    log = (tmp_path / "o" / "steps.jsonl").read_text()  # written in the finally that closed the robot
+        code = proc.wait(60)
+    assert "Traceback" not in proc.err
+    log = (tmp_path / "o" / "steps.jsonl").read_text()  # streamed as the run went
     assert len(log.splitlines()) < 3000  # cut short: the hand controller needs ~3500 steps
-    assert proc.returncode == 130
+    assert code == 130
+    assert proc.out.startswith("interrupted after")  # the summary survives the interrupt
+
+
+# --- hardening: the log is streamed, strict and never overwritten; the summary survives anything ----
+
+
+def _zenoh_host(tmp_path: Path, robot, *args: str):
+    """`seedtool run --robot zenoh:bot ARGS` against an in-process server for `robot` (a scripted robot
+    whose steps the test can wait on): (server, process)."""
+    import os
+
+    from spawned import seedtool as spawn
+    from test_zenoh import server_on_free_port
+
+    server, endpoint = server_on_free_port(robot, "bot")
+    config = tmp_path / "host.json5"
+    config.write_text(json.dumps({"mode": "client", "connect": {"endpoints": [endpoint]},
+                                  "scouting": {"multicast": {"enabled": False}}}))
+    return server, spawn("run", "--robot", "zenoh:bot", "--controller", "hand", *args, cwd=tmp_path,
+                         env={**os.environ, "ZENOH_CONFIG": str(config)})
+
+
+def _strict_lines(path: Path) -> list[dict]:
+    return [json.loads(line, parse_constant=lambda c: pytest.fail(f"{c} in {path}")) for line in
+            path.read_text().splitlines()]
+
+
+@pytest.mark.parametrize("signame", ["SIGKILL", "SIGTERM"])
+def test_a_killed_run_keeps_every_step_it_made(tmp_path, signame):
+    """The issue's case: a host driving a robot over zenoh killed mid-run. SIGKILL loses no finished step
+    (the log is written line by line); SIGTERM also prints the summary (--json: interrupted)."""
+    import signal
+
+    from test_zenoh import ScriptedRobot
+
+    robot = ScriptedRobot()
+    server, host = _zenoh_host(tmp_path, robot, "--json", "--out", "o")
+    with server, host:
+        assert robot.wait_for(lambda r: r.steps >= 40, timeout=30), host.err
+        host.send_signal(getattr(signal, signame))
+        code = host.wait(30)
+        made = robot.steps
+    steps = _strict_lines(tmp_path / "o" / "steps.jsonl")
+    assert made - 1 <= len(steps) <= made + 1  # each step is logged before the robot steps
+    if signame == "SIGKILL":
+        assert code == -signal.SIGKILL
+    else:
+        assert code == 130
+        summary = json.loads(host.out)
+        assert summary["interrupted"] is True and summary["error"] is None and summary["steps"] == len(steps)
+
+
+def test_a_non_finite_state_ends_the_run_in_one_line_and_keeps_a_strict_log(tmp_path, monkeypatch):
+    from ais_runtime.network import Network
+    from inproc import cli
+
+    real = Network.introspect
+    calls = {"n": 0}
+
+    def diverging(self):
+        calls["n"] += 1
+        out = real(self)
+        if calls["n"] >= 6:  # as a network with unstable constants does
+            out["concentration"] = [float("nan")] * len(out["concentration"])
+        return out
+
+    monkeypatch.setattr(Network, "introspect", diverging)
+    monkeypatch.chdir(tmp_path)
+    outcome = cli("run", "--json", "--out", "o", "--max-time", "60")
+    assert outcome.failed_in_one_line() and "step 5" in outcome.err and "concentration" in outcome.err, outcome
+    summary = json.loads(outcome.out)  # the summary still comes, naming the error
+    assert "concentration is not a finite number" in summary["error"] and summary["steps"] == 5
+    assert len(_strict_lines(tmp_path / "o" / "steps.jsonl")) == 5
+
+
+def test_a_failing_plot_leaves_the_summary_and_the_log(tmp_path, monkeypatch):
+    from inproc import cli
+
+    def broken(*args, **kw):
+        raise OverflowError("cannot draw that")
+
+    monkeypatch.setattr("sim.draw.draw_map", broken)
+    monkeypatch.chdir(tmp_path)
+    outcome = cli("run", "--controller", "hand", "--json", "--out", "o", "--max-time", "5")
+    assert outcome.code == 0, outcome
+    summary = json.loads(outcome.out)
+    assert summary["plot"] is None and summary["steps"] == len(_strict_lines(tmp_path / "o" / "steps.jsonl"))
+    assert "no trajectory plot (OverflowError: cannot draw that)" in outcome.err
+
+
+def test_run_never_writes_over_a_previous_run(tmp_path, monkeypatch):
+    from inproc import cli
+
+    monkeypatch.chdir(tmp_path)
+    assert cli("run", "--controller", "hand", "--out", "o", "--max-time", "2").code == 0
+    first = (tmp_path / "o" / "steps.jsonl").read_bytes()
+    again = cli("run", "--controller", "hand", "--out", "o", "--max-time", "4")
+    assert again.refused_in_one_line() and "holds a previous run" in again.err, again
+    assert (tmp_path / "o" / "steps.jsonl").read_bytes() == first
+    for _ in range(3):  # the default folder: a fresh one each time, even within one second
+        assert cli("run", "--controller", "hand", "--max-time", "2").code == 0
+    logs = sorted((tmp_path / "runs").glob("run-*/steps.jsonl"))
+    assert len(logs) == 3
+
+
+def test_run_options_are_checked_before_anything_is_written(tmp_path, monkeypatch):
+    from inproc import cli
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "afile").write_text("x")
+    for args in (["--seed", "-1"], ["--seed", str(2**63)], ["--max-time", "nan"], ["--max-time", "-1"],
+                 ["--max-time", "0"], ["--robot", "sim:"], ["--robot", "nope:x"], ["--config", "missing.toml"],
+                 ["--out", "afile/o"], ["--zenoh-config", "missing.json5", "--robot", "zenoh:x"]):
+        before = sorted(p.name for p in tmp_path.iterdir())
+        outcome = cli("run", *args)
+        assert outcome.refused_in_one_line(), (args, outcome)
+        assert sorted(p.name for p in tmp_path.iterdir()) == before, args

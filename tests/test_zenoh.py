@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import functools
 import json
+import logging
+import math
 import os
 import shutil
 import signal
@@ -33,6 +35,7 @@ from seeds.loop import run
 from seeds.robot import IR_PERIOD_S, Observation, Robot, Status
 
 WAIT_S = 3.0  # upper bound for anything these tests wait on
+PORT_TRIES = 5  # a port found free can be taken by another process before zenoh binds it: try another
 
 
 @pytest.fixture(autouse=True)
@@ -41,9 +44,29 @@ def _no_user_config(monkeypatch):
 
 
 def free_endpoint() -> str:
+    """A loopback port nobody listens on now; a server listening there must expect a race (on_free_port)."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def port_taken(message: str) -> bool:
+    return "Address already in use" in message
+
+
+def on_free_port(start):
+    """start(endpoint) on a free loopback endpoint, with another endpoint if the port was taken meanwhile."""
+    for _ in range(PORT_TRIES - 1):
+        try:
+            return start(free_endpoint())
+        except UserError as err:
+            if not port_taken(str(err)):
+                raise
+    return start(free_endpoint())
+
+
+def server_on_free_port(robot, name: str, **kw) -> tuple[RobotServer, str]:
+    return on_free_port(lambda endpoint: (RobotServer(robot, name, listen=[endpoint], **kw), endpoint))
 
 
 class ScriptedRobot:
@@ -93,8 +116,8 @@ class ScriptedRobot:
 @pytest.fixture
 def served():
     robot = ScriptedRobot()
-    endpoint = free_endpoint()
-    with RobotServer(robot, "bot", listen=[endpoint]) as server:
+    server, endpoint = server_on_free_port(robot, "bot")
+    with server:
         yield robot, endpoint, server
 
 
@@ -137,13 +160,13 @@ def test_the_wheel_command_rides_along_with_step(served):
 
 def test_loop_run_stops_at_the_supervisors_finish():
     robot = ScriptedRobot(finish=25)
-    endpoint = free_endpoint()
+    server, endpoint = server_on_free_port(robot, "runner")
 
     class Forward:
         def act(self, sensed, t):
             return (100.0, 100.0)
 
-    with RobotServer(robot, "runner", listen=[endpoint]), ZenohRobot("runner", connect=[endpoint]) as remote:
+    with server, ZenohRobot("runner", connect=[endpoint]) as remote:
         status = run(remote, Forward())
     assert status is not None and status.done and status.completed
     assert robot.steps == 25
@@ -170,7 +193,9 @@ def test_payloads_are_msgpack_with_timestamps_and_sequence_numbers(served):
     got = threading.Event()
     with host_session(endpoint) as s:
         s.declare_subscriber(keys["proximity"], lambda sample: (readings.append(sample), len(readings) >= 3 and got.set()))
-        statuses = s.declare_subscriber(keys["status"], zenoh.handlers.RingChannel(8))
+        statuses: list = []
+        status_got = threading.Event()
+        s.declare_subscriber(keys["status"], lambda sample: (statuses.append(sample), status_got.set()))
         with ZenohRobot("bot", connect=[endpoint]) as remote:
             before = time.time_ns()
             for _ in range(3):
@@ -183,7 +208,8 @@ def test_payloads_are_msgpack_with_timestamps_and_sequence_numbers(served):
         seqs = [d["seq"] for d in decoded]
         assert seqs == sorted(seqs) and len(set(seqs)) == 3
         assert all(before <= d["stamp"] <= time.time_ns() for d in decoded)
-        status = msgpack.unpackb(statuses.recv().payload.to_bytes())
+        assert status_got.wait(WAIT_S), "no status publication"
+        status = msgpack.unpackb(statuses[0].payload.to_bytes())
         assert Status(**status["status"]) == Status(IR_PERIOD_S, 0, 0, False, False, IR_PERIOD_S)
 
 
@@ -234,8 +260,7 @@ def test_malformed_wheel_commands_are_ignored(served):
 
 
 def test_link_lost_when_the_robot_leaves_and_does_not_come_back():
-    endpoint = free_endpoint()
-    server = RobotServer(ScriptedRobot(), "leaver", listen=[endpoint])
+    server, endpoint = server_on_free_port(ScriptedRobot(), "leaver")
     remote = ZenohRobot("leaver", connect=[endpoint], grace=0.5)
     try:
         remote.step()
@@ -251,8 +276,7 @@ def test_link_lost_when_the_robot_leaves_and_does_not_come_back():
 
 
 def test_a_robot_that_comes_back_within_the_grace_period_carries_on():
-    endpoint = free_endpoint()
-    first = RobotServer(ScriptedRobot(), "phoenix", listen=[endpoint])
+    first, endpoint = server_on_free_port(ScriptedRobot(), "phoenix")
     remote = ZenohRobot("phoenix", connect=[endpoint], grace=WAIT_S)
     try:
         remote.step()
@@ -266,17 +290,17 @@ def test_a_robot_that_comes_back_within_the_grace_period_carries_on():
 
 
 def test_a_failing_robot_is_reported_to_the_host_and_stops_the_server():
-    endpoint = free_endpoint()
     robot = ScriptedRobot(fail_on_step=LinkLost("serial port /dev/ttyS0 gone"))
-    with RobotServer(robot, "broken", listen=[endpoint]) as server, ZenohRobot("broken", connect=[endpoint]) as remote:
+    server, endpoint = server_on_free_port(robot, "broken")
+    with server, ZenohRobot("broken", connect=[endpoint]) as remote:
         with pytest.raises(LinkLost, match="/dev/ttyS0 gone"):
             remote.step()
         assert server.done.wait(WAIT_S) and isinstance(server.error, LinkLost)
 
 
 def test_no_robot_of_that_name():
-    endpoint = free_endpoint()
-    with RobotServer(ScriptedRobot(), "somebody", listen=[endpoint]):
+    server, endpoint = server_on_free_port(ScriptedRobot(), "somebody")
+    with server:
         with pytest.raises(LinkLost, match="no robot named 'nobody'"):
             ZenohRobot("nobody", connect=[endpoint], connect_timeout=0.3)
 
@@ -289,7 +313,7 @@ def test_nobody_listening_is_a_clear_link_error():
 def test_a_second_robot_of_the_same_name_is_refused(served):
     _, endpoint, _ = served
     with pytest.raises(UserError, match="already on this zenoh network"):
-        RobotServer(ScriptedRobot(), "bot", connect=[endpoint], listen=[free_endpoint()])
+        on_free_port(lambda other: RobotServer(ScriptedRobot(), "bot", connect=[endpoint], listen=[other]))
 
 
 def test_config_errors_name_the_file(tmp_path):
@@ -323,22 +347,44 @@ def test_shipped_config_is_loopback_only_without_scouting():
 
 
 def test_ctrl_c_on_the_serving_side_leaves_the_motors_stopped():
+    """serve() runs until Ctrl-C: the host thread always sends it, whatever happens to the host, and
+    Python's handler is installed for the test, since a background job (nohup, CI) starts with SIGINT
+    ignored, and then the signal never arrives and serve() never returns (the flaky 300 s timeout)."""
     robot = ScriptedRobot()
-    endpoint = free_endpoint()
+    trouble: list = []
 
     def drive_then_interrupt(server):
         def host():
-            remote = ZenohRobot("ctrlc", connect=[endpoint])
-            remote.drive(300.0, 300.0)
-            robot.wait_for(lambda r: r.wheels == (300.0, 300.0))
-            os.kill(os.getpid(), signal.SIGINT)
+            remote = None
+            try:
+                remote = ZenohRobot("ctrlc", connect=[endpoint])
+                remote.drive(300.0, 300.0)
+                if not robot.wait_for(lambda r: r.wheels == (300.0, 300.0)):
+                    trouble.append(f"the wheel command did not arrive within {WAIT_S} s")
+            except BaseException as err:
+                trouble.append(err)
+            finally:
+                os.kill(os.getpid(), signal.SIGINT)
             robot.wait_for(lambda r: r.closed)
-            remote.close()
+            if remote is not None:
+                remote.close()
 
         threading.Thread(target=host, daemon=True).start()
 
-    with pytest.raises(KeyboardInterrupt):
-        serve(robot, "ctrlc", listen=[endpoint], ready=drive_then_interrupt)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        for _ in range(PORT_TRIES):
+            endpoint = free_endpoint()
+            try:
+                with pytest.raises(KeyboardInterrupt):
+                    serve(robot, "ctrlc", listen=[endpoint], ready=drive_then_interrupt)
+                break
+            except UserError as err:  # the port was taken before zenoh bound it
+                if not port_taken(str(err)):
+                    raise
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert not trouble, trouble
     assert robot.wheels == (0.0, 0.0) and robot.closed
     assert (300.0, 300.0) in [d[1:] for d in robot.drives]
 
@@ -359,7 +405,17 @@ def _lab_certificates(folder) -> None:
 @pytest.mark.skipif(shutil.which("openssl") is None, reason="openssl makes the test certificates")
 def test_tls_and_access_control_admit_the_named_host_only(tmp_path):
     _lab_certificates(tmp_path)
-    port = free_endpoint().rsplit(":", 1)[1]
+    for _ in range(PORT_TRIES):  # the robot side listens on a port found free: try another if it was taken
+        try:
+            _tls_and_access_control(tmp_path, free_endpoint().rsplit(":", 1)[1])
+            return
+        except UserError as err:
+            if not port_taken(str(err)):
+                raise
+    pytest.fail(f"no free port in {PORT_TRIES} tries")
+
+
+def _tls_and_access_control(tmp_path, port: str) -> None:
     quiet = {"scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}}}
     robot_side = {
         "mode": "peer", "listen": {"endpoints": [f"tls/localhost:{port}"]}, **quiet,
@@ -402,12 +458,136 @@ def test_tls_and_access_control_admit_the_named_host_only(tmp_path):
 
 
 def test_a_paced_sim_steps_no_faster_than_its_clock():
-    endpoint = free_endpoint()
     pace = IR_PERIOD_S / 8
-    with RobotServer(ScriptedRobot(), "paced", listen=[endpoint], pace_s=pace), \
-            ZenohRobot("paced", connect=[endpoint]) as remote:
+    server, endpoint = server_on_free_port(ScriptedRobot(), "paced", pace_s=pace)
+    with server, ZenohRobot("paced", connect=[endpoint]) as remote:
         remote.step()
         t0 = time.monotonic()
         for _ in range(4):
             remote.step()
         assert time.monotonic() - t0 >= 4 * pace - 1e-3
+
+
+# --- hardening: the robot side bounds what one request can do -------------------------------------------
+
+
+class RecordingSim:
+    """A SimRobot (the sim every mock serves) that records the wheel speeds it is given, as ScriptedRobot does."""
+
+    def __init__(self) -> None:
+        from sim.robot import SimRobot
+
+        self.sim = SimRobot("world1", seed=0)
+        self.cond = threading.Condition()
+        self.drives: list[tuple[float, float]] = []
+
+    def __getattr__(self, name):
+        return getattr(self.sim, name)
+
+    def drive(self, left: float, right: float) -> None:
+        self.sim.drive(left, right)
+        with self.cond:
+            self.drives.append((left, right))
+            self.cond.notify_all()
+
+    def wait_for(self, predicate, timeout: float = WAIT_S) -> bool:
+        with self.cond:
+            return self.cond.wait_for(lambda: predicate(self), timeout)
+
+
+@pytest.mark.parametrize("speed", [1e5, 1e300, -1e300, 2.0**64])
+def test_absurd_wheel_speeds_move_the_served_sim_no_faster_than_an_e_puck(speed):
+    """The issue's case: 1e5 moved the robot 1.3 m in one step, 1e300 froze the mock holding its lock.
+    Now the sim clamps, the step is answered at once, later queries are answered and the watchdog acts."""
+    from seeds.robot import MAX_WHEEL_SPEED
+    from sim.epuck import METRES_PER_UNIT
+
+    robot = RecordingSim()
+    server, endpoint = server_on_free_port(robot, "fast")
+    keys = Keys("fast")
+    try:
+        with server, host_session(endpoint) as s:
+            before = robot.pose
+            t0 = time.monotonic()
+            request = msgpack.packb({"host": "h", "seq": 1, "wheels": [speed, speed]})
+            assert [r.ok for r in s.get(keys["step"], payload=request, timeout=WAIT_S)][0] is not None
+            assert time.monotonic() - t0 < WAIT_S
+            assert math.dist(before[:2], robot.pose[:2]) <= MAX_WHEEL_SPEED * METRES_PER_UNIT * IR_PERIOD_S + 1e-9
+            assert [r.ok for r in s.get(keys["status"], timeout=WAIT_S)][0] is not None  # the lock is free
+            assert robot.wait_for(lambda r: r.drives[-1] == (0.0, 0.0), timeout=WHEEL_TIMEOUT_S + WAIT_S)
+    finally:
+        robot.sim.close()
+
+
+def test_table_2_speeds_pass_the_clamp_unchanged():
+    """What the GA's behaviours drive (Table 2: S up to 800, cuts up to 200 %) is inside the e-puck's
+    range, so the clamp never changes a GA run; it only acts beyond 1000 steps/s."""
+    from seeds.behaviours import LIMITS, Behaviour, Side, wheels
+    from seeds.robot import MAX_WHEEL_SPEED
+
+    rng = np.random.default_rng(7)
+    top = 0.0
+    for kind, limits in LIMITS.items():
+        for side in (Side.LEFT, Side.RIGHT):
+            for a in {limits.get("A", (0, 0))[0], limits.get("A", (0, 0))[1]} if "A" in limits else {None}:
+                attrs = {"S": limits["S"][1], "A": a, "D": side if "D" in limits else None}
+                for extra in ("F", "Rf", "Ra"):
+                    if extra in limits:
+                        attrs[extra] = limits[extra][1]
+                b = Behaviour(kind, **attrs)
+                for marker in (None, -1.0, 1.0):
+                    for _ in range(20):
+                        top = max(top, *map(abs, wheels(b, marker, rng)))
+    assert top == 800 < MAX_WHEEL_SPEED
+
+
+def test_the_sim_clamps_and_refuses_non_finite_speeds():
+    from seeds.robot import MAX_WHEEL_SPEED
+    from sim.robot import SimRobot
+
+    a, b = SimRobot("world1", seed=0), SimRobot("world1", seed=0)
+    try:
+        a.drive(1e9, -1e300)
+        b.drive(MAX_WHEEL_SPEED, -MAX_WHEEL_SPEED)
+        a.step()
+        b.step()
+        assert a.pose == b.pose
+        for bad in (float("nan"), float("inf")):
+            with pytest.raises(ValueError, match="not a finite number"):
+                a.drive(bad, 0.0)
+    finally:
+        a.close()
+        b.close()
+
+
+def test_bad_requests_are_logged_in_one_line_at_most_every_few_seconds(monkeypatch, caplog):
+    from bridge import zenoh as bz
+
+    now = [1000.0]
+    monkeypatch.setattr(bz.time, "monotonic", lambda: now[0])
+    throttle = bz._Throttle(every_s=bz.LOG_EVERY_S)
+    caplog.set_level(logging.WARNING, logger="bridge.zenoh")
+    for k in range(500):  # a flood: 500 bad requests in a tenth of a second
+        now[0] += 0.0002
+        throttle.warn("step", f"robot x: refused a step request: bad {k}")
+    now[0] += bz.LOG_EVERY_S
+    throttle.warn("step", "robot x: refused a step request: later")
+    throttle.warn("wheels", "robot x: ignored a wheel command: other kind")
+    messages = [r.getMessage() for r in caplog.records]
+    assert messages == ["robot x: refused a step request: bad 0",
+                        "robot x: refused a step request: later (and 499 more since the last such line)",
+                        "robot x: ignored a wheel command: other kind"]
+
+
+def test_a_malformed_request_is_refused_without_a_traceback(served, caplog):
+    robot, endpoint, _ = served
+    keys = Keys("bot")
+    caplog.set_level(logging.WARNING, logger="bridge.zenoh")
+    with host_session(endpoint) as s:
+        for bad in (b"\xc1", msgpack.packb([1, 2]), msgpack.packb({"wheels": "fast"}), msgpack.packb({"seq": "1"}),
+                    msgpack.packb({"wheels": [1.0]}), msgpack.packb({"wheels": [float("nan"), 1.0]}), b"\x00" * 5000):
+            replies = list(s.get(keys["step"], payload=bad, timeout=WAIT_S))
+            assert len(replies) == 1 and replies[0].ok is None
+            assert "BadRequest" in msgpack.unpackb(replies[0].err.payload.to_bytes())["error"]
+    assert robot.steps == 0
+    assert caplog.records and all(r.exc_info is None and "\n" not in r.getMessage() for r in caplog.records)
