@@ -19,11 +19,16 @@ _ROBOTS: dict = {}  # per process: one simulator per (world, perturbation), rese
 
 
 def episode_spec(world: str, controller: str, seed: int, *, ablation: str = "none", seeds: str | None = None,
-                 perturbation: dict | None = None, config: dict | None = None) -> dict:
+                 perturbation: dict | None = None, collision_rule: str | None = None,
+                 config: dict | None = None) -> dict:
     """A unit spec; `seeds` is a seed file's JSON text (so a remote worker needs no shared files);
-    `config`: network constants that differ from the defaults (ais_runtime/config.py), if any."""
+    collision_rule: sim/supervisor.py's (default: its DEFAULT_COLLISION_RULE); `config`: network
+    constants that differ from the defaults (ais_runtime/config.py), if any."""
+    from sim.supervisor import DEFAULT_COLLISION_RULE
+
     spec = {"kind": "episode", "world": world, "controller": controller, "ablation": ablation,
-            "seeds": seeds, "seed": int(seed), "perturbation": perturbation}
+            "seeds": seeds, "seed": int(seed), "perturbation": perturbation,
+            "collision_rule": collision_rule or DEFAULT_COLLISION_RULE}
     return spec | {"config": config} if config else spec
 
 
@@ -42,7 +47,8 @@ def perturbation_plain(p) -> dict:
     return {f.name: (list(v) if isinstance(v, tuple) else v) for f, v in zip(fields(p), astuple(p))}
 
 
-def _robot(world: str, perturbation: dict | None):
+def robot(world: str, perturbation: dict | None = None):
+    """This process's simulator for the world (and perturbation), built once."""
     from sim.robot import SimRobot
 
     pert = perturbation_of(perturbation)
@@ -67,22 +73,25 @@ def run_episode(spec: dict, observe=None):
     """(final Status, controller, robot) of the episode; observe(controller, t, sensed, speeds) after each step."""
     from seeds.loop import run
 
+    from sim.supervisor import DEFAULT_COLLISION_RULE
+
     seed = spec["seed"]
-    robot = _robot(spec["world"], spec["perturbation"])
+    sim = robot(spec["world"], spec["perturbation"])
     rng = np.random.default_rng(seed)
     controller = controller_of(spec, rng)
-    robot.reset(seed)
+    sim.reset(seed)
+    sim.supervisor.collision_rule = spec.get("collision_rule", DEFAULT_COLLISION_RULE)
     on_step = None if observe is None else (lambda t, sensed, speeds: observe(controller, t, sensed, speeds))
-    return run(robot, controller, on_step=on_step), controller, robot
+    return run(sim, controller, on_step=on_step), controller, sim
 
 
 def run_unit(spec: dict) -> dict:
-    status, controller, robot = run_episode(spec)
+    status, controller, sim = run_episode(spec)
     completed = bool(status.completed)
     return {"completed": completed, "time_s": round(float(status.time_s), 3), "collisions": int(status.collisions),
             "doors": int(status.doors), "t_i": float(status.t_i),
             "q": quality(status.time_s, status.collisions) if completed else None,
-            "stalls": int(status.stalls), "stall_durations": [round(d, 3) for d in robot.supervisor.stall_durations()],
+            "stalls": int(status.stalls), "stall_durations": [round(d, 3) for d in sim.supervisor.stall_durations()],
             **{k: getattr(controller, k, None) for k in NETWORK_COUNTS}}
 
 

@@ -21,14 +21,13 @@ from seeds.robot import IR_PERIOD_S, MAX_WHEEL_SPEED, N_IR, Observation, Status
 from seeds.vision import CAMERA_FOV_RAD, CAMERA_HEIGHT, CAMERA_WIDTH
 from sim import epuck
 from sim.scene import MARKERS, Scene
-from sim.supervisor import Supervisor
+from sim.supervisor import DEFAULT_COLLISION_RULE, Supervisor
 from sim.world import World, load_world
 
 MAX_SUBSTEP_M = 0.012  # travel per substep: under the 2 cm wall thickness and a third of the robot radius
 CONTACT_MARGIN = 0.005  # a robot farther than this from every solid's bounding box cannot touch it
 IR_MARGIN = 0.01  # beyond IR range + this (a marker's depth and more) no IR ray can hit anything
 PUSH_ITERATIONS = 6  # contact resolutions per substep (a corner needs two or three)
-_FAR = epuck.ir_response(epuck.IR_RANGE)  # what a sensor reads with nothing in range
 _MISSES = ((-1, -1, 1.0),) * N_IR  # rayTestBatch: (object, link, fraction) of a ray that hits nothing
 _IR_RAYS = tuple((px, py, math.cos(a), math.sin(a)) for (px, py), a in zip(epuck.IR_POSITIONS, epuck.IR_HEADINGS))
 DUMMY_TURN_CHANGE = 0.1  # per step, the chance that a dummy picks a new wander curvature
@@ -50,12 +49,13 @@ class SimRobot:
     """The simulated e-puck; implements seeds.robot.Robot."""
 
     def __init__(self, world: str | World, seed: int = 0, gui: bool = False,
-                 perturbation: Perturbation | None = None):
+                 perturbation: Perturbation | None = None, collision_rule: str = DEFAULT_COLLISION_RULE):
         self.world = load_world(world)
         self.gui = gui
         self.perturbation = perturbation or Perturbation()
         self.scene = Scene(self.world, 1 + len(self.world.dummies), gui=gui)
-        self.supervisor = Supervisor(self.world)
+        self.supervisor = Supervisor(self.world, collision_rule)
+        self.ir_curve = epuck.curve(self.world.ir_curve)
         half = math.tan(CAMERA_FOV_RAD / 2)
         xs = [((c + 0.5) / CAMERA_WIDTH) * 2 - 1 for c in range(CAMERA_WIDTH)]
         self._cam_angles = [-math.atan(x * half) for x in xs]  # column 0 is the left edge
@@ -160,9 +160,10 @@ class SimRobot:
         noise = (self._rng if k == 0 else self._dummy_rng).standard_normal(N_IR).tolist()
         pert = self.perturbation
         gain, noise_gain = pert.ir_gain, pert.ir_noise
+        response, far = self.ir_curve.response, self.ir_curve.far
         out = []
         for hit, n in zip(hits, noise):
-            mean, sigma = epuck.ir_response(hit[2] * reach) if hit[0] >= 0 else _FAR
+            mean, sigma = response(hit[2] * reach) if hit[0] >= 0 else far
             value = int(mean * (1.0 + sigma * noise_gain * n) * gain + 0.5)
             out.append(epuck.IR_MAX if value > epuck.IR_MAX else (0 if value < 0 else value))
         return tuple(out)
@@ -188,6 +189,8 @@ class SimRobot:
             depth, nx, ny = min(self.scene.contacts(k), default=(0.0, 0.0, 0.0))
             if depth >= 0.0:
                 return x, y
+            if k == 0:
+                self.supervisor.touched()
             x -= depth * nx
             y -= depth * ny
         self.scene.place(k, x, y, h)

@@ -13,6 +13,7 @@ from pathlib import Path
 from seeds.errors import UserError
 from seeds.files import load_toml, parse_toml, show
 from seeds.robot import MAX_WHEEL_SPEED
+from sim.epuck import DEFAULT_IR_CURVE, IR_CURVES, IR_MAX
 
 WORLDS_DIR = Path(__file__).parent / "worlds"
 
@@ -33,6 +34,8 @@ MAX_ITEMS = 500  # walls, markers or obstacles, each (checking, building and dra
 MAX_DUMMIES = 5  # sim/scene.py has one collision group for each of six robots
 MAX_NAME = 64  # a world's name names run directories: letters, digits, '.', '_', '-'
 MAX_TEXT = 500  # a description or room name
+MAX_IR_ROWS = 64  # a world's own IR curve (the built-in ones have 8-9 rows)
+MAX_IR_RANGE_M = 1.0  # ... reaches no farther (the e-puck's IR sees ~6 cm)
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 
 Colour = tuple[int, int, int]
@@ -117,6 +120,7 @@ class World:
     dummies: tuple[Dummy, ...] = ()
     criteria: str = "world1"  # which column of Table 3 the GA stops on
     source: str = field(default="", compare=False)
+    ir_curve: str | tuple = DEFAULT_IR_CURVE  # the robots' IR response: a name of sim/epuck.py IR_CURVES or rows
 
     def room_of(self, x: float, y: float) -> int | None:
         for k, room in enumerate(self.rooms):
@@ -282,6 +286,7 @@ def parse_world(doc: dict, source: str = "<world>") -> World:
     if criteria not in ("world1", "world2"):
         raise top.fail("criteria", f"{show(criteria)} is not world1 or world2 (the columns of Table 3)")
     start = top.pose("start")
+    ir_curve = _ir_curve(top)
 
     rooms = []
     for r in top.tables("rooms", limit=MAX_ROOMS):
@@ -344,13 +349,31 @@ def parse_world(doc: dict, source: str = "<world>") -> World:
     top.done()
 
     world = World(name, description, start, tuple(rooms), tuple(walls), tuple(doors), tuple(markers),
-                  tuple(obstacles), finish, tuple(dummies), criteria, source)
+                  tuple(obstacles), finish, tuple(dummies), criteria, source, ir_curve)
     if world.room_of(start[0], start[1]) != 0:
         raise top.fail("start", f"({start[0]}, {start[1]}) is not inside the first room")
     for i, d in enumerate(dummies):
         if world.room_of(d.start[0], d.start[1]) is None:
             raise top.fail(f"dummies[{i}].start", "is not inside any room")
     return world
+
+
+def _ir_curve(top: _Reader) -> str | tuple:
+    """A curve name, or rows [distance m, raw value, relative noise] with distances rising from 0."""
+    v = top.get("ir_curve", DEFAULT_IR_CURVE)
+    if isinstance(v, str):
+        if v not in IR_CURVES:
+            raise top.fail("ir_curve", f"{show(v)} is not one of {', '.join(IR_CURVES)} (or a table of rows)")
+        return v
+    rows = v if isinstance(v, list) and len(v) <= MAX_IR_ROWS else []
+    limits = (MAX_IR_RANGE_M, IR_MAX, 1.0)  # distance, raw value, relative noise
+    ok = len(rows) >= 2 and all(
+        isinstance(r, list) and len(r) == 3 and all(not isinstance(e, bool) and isinstance(e, int | float)
+                                                    and 0 <= e <= hi for e, hi in zip(r, limits)) for r in rows)
+    if not ok or rows[0][0] != 0 or any(b[0] <= a[0] for a, b in zip(rows, rows[1:])):
+        raise top.fail("ir_curve", f"must be a curve name or 2-{MAX_IR_ROWS} rows [distance <= {MAX_IR_RANGE_M} m, "
+                                   f"value <= {IR_MAX}, noise <= 1] (non-negative) with distances rising from 0")
+    return tuple((float(d), float(value), float(noise)) for d, value, noise in rows)
 
 
 def _centre(area) -> tuple[float, float]:

@@ -75,9 +75,9 @@ def test_a_simulated_robot_driving_into_a_wall_stalls():
 
     robot = SimRobot("world1", seed=0)
     try:
-        for _ in range(steps(60)):  # 22 s to the partition at x = 2 m, then pinned against it
+        for _ in range(steps(60)):  # backing into the west wall 25 cm behind the start, then pinned against it
             robot.read()
-            robot.drive(600, 600)
+            robot.drive(-600, -600)
             robot.step()
         status = robot.status()
     finally:
