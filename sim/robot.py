@@ -121,7 +121,7 @@ class SimRobot:
             for k, d in enumerate(self.world.dummies, start=1):  # Figure 3: keep them in the robot's room
                 self.poses[k] = (*room.reposition, self.poses[k][2])
                 self.scene.place(k, *self.poses[k])
-        if sup.pending_door is not None and self._clear_of_door(sup.pending_door):
+        if sup.pending_door is not None and self._beyond_door(sup.pending_door):
             self.scene.close_door(sup.pending_door)
             sup.pending_door = None
         if self.gui:
@@ -200,9 +200,12 @@ class SimRobot:
         reach = 2 * epuck.BODY_RADIUS + margin
         return any(j != k and abs(p[0] - x) < reach and abs(p[1] - y) < reach for j, p in enumerate(self.poses))
 
-    def _clear_of_door(self, door: int) -> bool:
-        seg = self.world.doors[door].seg
-        return _distance_to_segment(self.poses[0][:2], seg.a, seg.b) > epuck.BODY_RADIUS + 0.01
+    def _beyond_door(self, door: int) -> bool:
+        """Clear of the doorway in the room the door leads to: a robot that backs out of the doorway
+        into the room it came from finds the door still open."""
+        seg, (x, y) = self.world.doors[door].seg, self.poses[0][:2]
+        return (_distance_to_segment((x, y), seg.a, seg.b) > epuck.BODY_RADIUS + 0.01
+                and self.world.room_of(x, y) == door + 1)
 
     # The dummy: a Braitenberg wanderer (section 3: "a dummy wandering-robot")
 

@@ -210,6 +210,20 @@ def test_door_closes_behind_the_robot_and_keeps_it_out(tmp_path):
     r.close()
 
 
+def test_a_robot_that_backs_out_of_the_doorway_finds_the_door_open():
+    world = load_world("world1")
+    door = world.doors[0].seg
+    r = SimRobot(world, perturbation=QUIET)
+    put(r, 1.9, (door.a[1] + door.b[1]) / 2, 0.0)
+    drive_for(r, 800, 800, 1.0)  # its centre just past the door line: counted as passed, still in the doorway
+    assert r.status().doors == 1 and r.supervisor.pending_door == 0 and 2.0 < r.pose[0] < 2.0 + epuck.BODY_RADIUS
+    drive_for(r, -800, -800, 2.0)  # back into room 1, well clear of the doorway
+    assert r.pose[0] < 2.0 - 0.1 and r.supervisor.pending_door == 0  # the door did not shut in front of it
+    drive_for(r, 800, 800, 4.0)  # and it can still go through
+    assert r.pose[0] > 2.2 and r.supervisor.pending_door is None
+    r.close()
+
+
 def test_finish_detected_and_time_recorded():
     world = load_world("world1")
     r = SimRobot(world, perturbation=QUIET)
