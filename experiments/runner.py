@@ -27,12 +27,13 @@ from experiments.units import Unit, derived_seed  # noqa: F401  (derived_seed: s
 from ga.evaluate import SCHEDULER_TIMEOUT_S
 from seeds import __version__
 from seeds.errors import UserError
-from seeds.files import write_atomic
+from seeds.files import FileRefused, load_json, write_atomic
 
 RESULTS = "results"
 BACKENDS = ("local", "dask")
 START_METHOD = "spawn"  # pool workers are children of the experiment, so they die with it (PDEATHSIG)
 RESULT_FORMAT = "seedtool.experiment-result"
+MAX_RESULT_BYTES = 64 << 20  # our choice: a GA run's result (seed file, history, final five) is ~100 KiB
 
 
 KINDS = {"ga": run_ga, "episode": run_episode, "reeval": run_reeval}  # spec["kind"] -> the function that runs it
@@ -65,23 +66,36 @@ class Store:
     def get(self, unit: Unit) -> dict | None:
         """The stored result of this unit, None if not run yet; UserError if another spec ran under its key."""
         path = self.path(unit.key)
-        try:
-            doc = json.loads(path.read_text())
-        except FileNotFoundError:
+        if not os.path.lexists(path):
             return None
-        except (OSError, ValueError) as err:  # cannot come from write_atomic; redo the unit
-            print(f"seedtool experiment: {path}: unreadable ({err}); running it again", file=sys.stderr)
+        doc = self._read(path, "running it again")
+        if doc is None:
             return None
-        if doc.get("spec") != unit.spec:
+        if doc["spec"] != unit.spec:
             raise UserError(f"--out {self.out}: {path.relative_to(self.out)} holds a run of another "
                             f"configuration; choose another --out")
         return doc["result"]
+
+    @staticmethod
+    def _read(path: Path, then: str) -> dict | None:
+        """A stored result document, or None (said on stderr) if it is not one: write_atomic cannot leave a
+        damaged file behind, but a person or a full disk can."""
+        try:
+            doc = load_json(path, MAX_RESULT_BYTES)
+        except FileRefused as err:
+            problem = err.problem
+        else:
+            if isinstance(doc, dict) and isinstance(doc.get("key"), str) and "spec" in doc and isinstance(doc.get("result"), dict):
+                return doc
+            problem = "not a stored result (an object with key, spec and result)"
+        print(f"seedtool experiment: {path}: {problem}; {then}", file=sys.stderr)
+        return None
 
     def put(self, unit: Unit, result: dict) -> None:
         path = self.path(unit.key)
         path.parent.mkdir(parents=True, exist_ok=True)
         doc = {"format": RESULT_FORMAT, "key": unit.key, "spec": unit.spec, "result": result, "tool_version": __version__}
-        write_atomic(path, json.dumps(doc, indent=1) + "\n")
+        write_atomic(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
 
     def scan(self, prefix: str) -> dict[str, dict]:
         """Every stored result whose key starts with prefix (a folder), by key."""
@@ -90,11 +104,9 @@ class Store:
         for path in sorted((root / prefix).rglob("*.json")):
             if path.name.startswith("."):
                 continue
-            try:
-                doc = json.loads(path.read_text())
-            except (OSError, ValueError):
-                continue
-            found[doc["key"]] = doc["result"]
+            doc = self._read(path, "left out")
+            if doc is not None:
+                found[doc["key"]] = doc["result"]
         return found
 
     def write_config(self, name: str, config: dict) -> None:

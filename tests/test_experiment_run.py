@@ -126,3 +126,24 @@ def test_every_gap_level_is_a_valid_perturbation_and_runs(worlds):
         assert {k: plain[k] for k in knobs or {}} == (knobs or {})
     spec = episode_spec(str(worlds / "open.toml"), "hand", 3, perturbation=LEVELS["combined"])
     assert execute(spec) == execute(json.loads(json.dumps(spec)))  # a spec survives JSON, results repeat
+
+
+@pytest.mark.parametrize("damage", ["[1, 2]", '"result"', '{"key": "k", "spec": {}}', '{"key": 1, "spec": {}, "result": {}}',
+                                    "{", "\x00\xff", "[" * 5000 + "]" * 5000, '{"key": "k", "spec": {}, "result": {"q": NaN}}',
+                                    "fifo", "dir"])
+def test_a_damaged_stored_result_is_run_again_not_a_crash_or_a_hang(tmp_path, capsys, damage):
+    from experiments.units import Unit
+
+    store, unit = Store(tmp_path), Unit("episode/w/e000", {"kind": "episode", "seed": 1})
+    path = store.path(unit.key)
+    path.parent.mkdir(parents=True)
+    if damage == "fifo":
+        os.mkfifo(path)  # reading it would block the resume forever
+    elif damage == "dir":
+        path.mkdir()
+    else:
+        path.write_bytes(damage.encode("utf-8", "surrogateescape"))
+    assert store.get(unit) is None and store.scan("episode") == {}
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 2 and all(line.startswith(f"seedtool experiment: {path}: ") for line in lines)
+    assert "Traceback" not in lines[0] and len(lines[0]) < 400
