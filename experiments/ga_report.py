@@ -71,6 +71,8 @@ class Data:
         self.re = {s: {m: scenario_values(results, world, s, m, "reeval") for m in RE_MEASURES} for s in order}
         self.runs = {s: [(k.split("/")[3], r) for k, r in sorted(results.items()) if k.startswith(f"ga/{world}/{s}/")]
                      for s in order}
+        for s in order:  # t_n of the random first generation: how far each scheme's selection starts from the stop
+            self.values[s]["t_n0"] = [r["history"][0]["t_n"] for _, r in self.runs[s]]
         self.reevals = {k.removeprefix("reeval/"): r for k, r in results.items() if k.startswith(f"reeval/{world}/")}
         self.curves = {s: [[(h["generation"], h["f_n"]) for h in r["history"]] for _, r in self.runs[s]] for s in order}
         self.hand = hand_runs(results, world)
@@ -448,8 +450,26 @@ def world_section(d: Data) -> str:
                      "quantity):\n")
         for text, cite, holds, detail in again:
             lines.append(f"- **{MARK[holds]}**: {text} ({cite}). Simulated seconds: {detail}.")
+        lines.extend(generation_lines(d))
         lines.append(f"\nPlots: `ga-{name}-boxplots.png`, `ga-{name}-fitness.png`.\n")
     return "\n".join(lines) + "\n"
+
+
+def generation_lines(d: Data) -> list[str]:
+    """Where the generation counts of a same-size pair part: simulated work per generation against t_n
+    of the random first generation (the five fastest of one population, or each population's fastest)."""
+    pairs = [(a, b) for a, b in paper.COMPARISONS[:3] if d.v(a, "generations") and d.v(b, "generations")]
+    if not pairs:
+        return []
+    lines = ["\nGenerations, single against multiple populations of the same size: simulated ks per generation "
+             "(the cost of one) and t_n of generation 0 (random robots in both; the mean of the five fastest of "
+             "one population against the mean of each population's fastest), then the generations run:\n"]
+    for a, b in pairs:
+        per = {s: sum(d.v(s, "sim_s")) / 1000 / sum(d.v(s, "generations")) for s in (a, b)}
+        lines.append(f"- {a} vs {b}: {cell(per[a])} vs {cell(per[b])} simulated ks per generation; generation 0 "
+                     f"t_n {cell(d.m(a, 't_n0'))} vs {cell(d.m(b, 't_n0'))} s; {cell(d.m(a, 'generations'))} vs "
+                     f"{cell(d.m(b, 'generations'))} generations.")
+    return lines
 
 
 def reeval_section(d: Data) -> str:

@@ -167,3 +167,16 @@ def test_seed_sources_from_the_command_line(tmp_path):
     bad.write_text("{}")
     with pytest.raises(UserError):
         seed_sources([f"bad={bad}"])
+
+
+def test_generation_counts_are_traced_to_the_first_generation(tmp_path):
+    res = results("world1")
+    for k in range(4):  # the same random start in every run of a scheme; the multiple populations start farther
+        res[f"ga/world1/single-25/r{k:02d}"]["history"][0]["t_n"] = 300.0
+        res[f"ga/world1/5x5/r{k:02d}"]["history"][0]["t_n"] = 500.0 + k
+        res[f"ga/world1/5x5/r{k:02d}"]["generations"] = 8
+    md = ga_report.write(tmp_path, res, "header\n").read_text()
+    line = next(x for x in md.splitlines() if x.startswith("- single-25 vs 5x5:"))
+    # 5 x 25 x 500 simulated s in 5 generations against the same in 8; t_n of generation 0 as given
+    assert line == ("- single-25 vs 5x5: 12.5 vs 7.8 simulated ks per generation; generation 0 t_n 300.0 vs "
+                    "501.5 s; 5.0 vs 8.0 generations.")
