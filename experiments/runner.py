@@ -109,6 +109,17 @@ class Store:
                 found[doc["key"]] = doc["result"]
         return found
 
+    def versions(self) -> dict[tuple[str, str], int]:
+        """How many stored results each (top folder, tool version) has: a resumed experiment may hold
+        units made by an earlier seedtool."""
+        counts: dict[tuple[str, str], int] = {}
+        for path in sorted((self.out / RESULTS).rglob("*.json")):
+            doc = None if path.name.startswith(".") else self._read(path, "left out")
+            if doc is not None:
+                label = (doc["key"].split("/")[0], str(doc.get("tool_version", "?")))
+                counts[label] = counts.get(label, 0) + 1
+        return counts
+
     def write_config(self, name: str, config: dict) -> None:
         write_atomic(self.out / f"{name}.json", json.dumps(config, indent=2) + "\n")
 

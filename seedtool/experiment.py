@@ -51,8 +51,12 @@ def _progress(quiet: bool, describe):
 
 
 def _header(kind: str, store, workers: int, backend: str, seed: int, extra: str = "") -> str:
+    made = store.versions()
+    mixed = "" if {version for _, version in made} <= {__version__} else (
+        " Stored results by the seedtool that made them: "
+        + ", ".join(f"{prefix} {version} ({n})" for (prefix, version), n in sorted(made.items())) + ".")
     return (f"Command: `seedtool {' '.join(sys.argv[1:])}`  \nout: `{store.out}`; --seed {seed}; backend {backend}, "
-            f"{workers} workers; host {platform.node()} ({os.cpu_count()} CPUs); seedtool {__version__}. {extra}\n")
+            f"{workers} workers; host {platform.node()} ({os.cpu_count()} CPUs); seedtool {__version__}.{mixed} {extra}\n")
 
 
 def _episode_line(r: dict) -> str:

@@ -147,3 +147,16 @@ def test_a_damaged_stored_result_is_run_again_not_a_crash_or_a_hang(tmp_path, ca
     lines = capsys.readouterr().err.splitlines()
     assert len(lines) == 2 and all(line.startswith(f"seedtool experiment: {path}: ") for line in lines)
     assert "Traceback" not in lines[0] and len(lines[0]) < 400
+
+
+def test_a_report_header_names_the_versions_of_results_an_earlier_seedtool_made(tmp_path):
+    from experiments.units import Unit
+
+    store = Store(tmp_path)
+    for k in range(3):
+        store.put(Unit(f"hand/w/h{k:03d}", {"kind": "episode", "seed": k}), {"completed": True})
+    assert "Stored results" not in experiment._header("ga", store, 1, "local", 0)  # all made by this version
+    doc = json.loads(store.path("hand/w/h001").read_text())
+    store.path("hand/w/h001").write_text(json.dumps(doc | {"tool_version": "0.0.1"}))
+    header = experiment._header("ga", store, 1, "local", 0)
+    assert f"Stored results by the seedtool that made them: hand 0.0.1 (1), hand {__version__} (2)." in header
