@@ -126,3 +126,37 @@ def test_every_gap_level_is_a_valid_perturbation_and_runs(worlds):
         assert {k: plain[k] for k in knobs or {}} == (knobs or {})
     spec = episode_spec(str(worlds / "open.toml"), "hand", 3, perturbation=LEVELS["combined"])
     assert execute(spec) == execute(json.loads(json.dumps(spec)))  # a spec survives JSON, results repeat
+
+
+@pytest.mark.parametrize("damage", ["[1, 2]", '"result"', '{"key": "k", "spec": {}}', '{"key": 1, "spec": {}, "result": {}}',
+                                    "{", "\x00\xff", "[" * 5000 + "]" * 5000, '{"key": "k", "spec": {}, "result": {"q": NaN}}',
+                                    "fifo", "dir"])
+def test_a_damaged_stored_result_is_run_again_not_a_crash_or_a_hang(tmp_path, capsys, damage):
+    from experiments.units import Unit
+
+    store, unit = Store(tmp_path), Unit("episode/w/e000", {"kind": "episode", "seed": 1})
+    path = store.path(unit.key)
+    path.parent.mkdir(parents=True)
+    if damage == "fifo":
+        os.mkfifo(path)  # reading it would block the resume forever
+    elif damage == "dir":
+        path.mkdir()
+    else:
+        path.write_bytes(damage.encode("utf-8", "surrogateescape"))
+    assert store.get(unit) is None and store.scan("episode") == {}
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 2 and all(line.startswith(f"seedtool experiment: {path}: ") for line in lines)
+    assert "Traceback" not in lines[0] and len(lines[0]) < 400
+
+
+def test_a_report_header_names_the_versions_of_results_an_earlier_seedtool_made(tmp_path):
+    from experiments.units import Unit
+
+    store = Store(tmp_path)
+    for k in range(3):
+        store.put(Unit(f"hand/w/h{k:03d}", {"kind": "episode", "seed": k}), {"completed": True})
+    assert "Stored results" not in experiment._header("ga", store, 1, "local", 0)  # all made by this version
+    doc = json.loads(store.path("hand/w/h001").read_text())
+    store.path("hand/w/h001").write_text(json.dumps(doc | {"tool_version": "0.0.1"}))
+    header = experiment._header("ga", store, 1, "local", 0)
+    assert f"Stored results by the seedtool that made them: hand 0.0.1 (1), hand {__version__} (2)." in header
