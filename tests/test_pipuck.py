@@ -21,10 +21,6 @@ from seedtool.robots import open_robot
 from test_serial import ToyRobot
 
 
-def _units(steps: int) -> float:
-    return sercom.steps_to_units(steps)
-
-
 def _driver(mock: MockPiPuck, **kw) -> PiPuckEpuck:
     return PiPuckEpuck(mock.bus, camera=mock.camera, **kw)
 
@@ -48,11 +44,11 @@ def test_the_mock_bus_answers_smbus2_messages():
     read = i2c_msg.read(pipuck.ADDRESS, pipuck.SENSOR_BYTES)
     mock.bus.i2c_rdwr(i2c_msg.write(pipuck.ADDRESS, pipuck.actuators(100, -200)), read)
     assert pipuck.unpack_sensors(bytes(read)) == toy.prox() and toy.steps == 0
-    assert toy.wheels == pytest.approx((_units(100), _units(-200)))
+    assert toy.wheels == pytest.approx((sercom.steps_to_units(100), sercom.steps_to_units(-200)))
     bad = bytearray(pipuck.actuators(300, 300))
     bad[19] ^= 0xFF
     mock.bus.i2c_rdwr(i2c_msg.write(pipuck.ADDRESS, bytes(bad)))  # the firmware ignores a bad checksum
-    assert mock.device.rejected == 1 and toy.wheels == pytest.approx((_units(100), _units(-200)))
+    assert mock.device.rejected == 1 and toy.wheels == pytest.approx((sercom.steps_to_units(100), sercom.steps_to_units(-200)))
     mock.bus.i2c_rdwr(i2c_msg.write(pipuck.ADDRESS, pipuck.actuators(0, 0)), read)
     assert toy.steps == 1 and toy.wheels == (0.0, 0.0)  # lock step: a read after the first steps
     with pytest.raises(OSError) as nack:
@@ -70,7 +66,7 @@ def test_driver_reads_drives_looks():
         obs = robot.read()
         assert obs.prox == toy.prox() and obs.t == pytest.approx(k * IR_PERIOD_S)
         robot.drive(-300.0 + k, 799.6)
-        assert toy.wheels == pytest.approx((_units(sercom.units_to_steps(-300 + k)), _units(869)))
+        assert toy.wheels == pytest.approx((sercom.steps_to_units(sercom.units_to_steps(-300 + k)), sercom.steps_to_units(869)))
         robot.step()
     assert np.array_equal(robot.look(), toy.frame) and mock.camera.frames == 1
     robot.close()
@@ -127,7 +123,7 @@ def test_driver_survives_injected_faults(fault):
     for k in range(30):
         wrong += robot.read().prox != toy.prox()  # always the freshest reading
         robot.drive(200 + k, -200)
-        assert toy.wheels[0] == pytest.approx(_units(sercom.units_to_steps(200 + k)))
+        assert toy.wheels[0] == pytest.approx(sercom.steps_to_units(sercom.units_to_steps(200 + k)))
         robot.step()
     robot.close()
     assert mock.injected[fault] > 0 and (robot.faults if fault != "drop" else robot.reconnects) > 0

@@ -60,10 +60,6 @@ def _mock(transport: str, robot=None, **kw) -> MockSerial:
     return MockSerial(robot or ToyRobot(), tcp_port=0 if transport == "tcp" else None, **kw)
 
 
-def _units(steps: int) -> float:
-    return sercom.steps_to_units(steps)
-
-
 @pytest.fixture(params=["pty", "tcp"])
 def transport(request) -> str:
     return request.param
@@ -76,7 +72,7 @@ def test_speed_mapping_is_explicit_and_clipped():
     assert sercom.units_to_steps(800) == round(800 * SPEED_UNIT_RAD_S / (2 * np.pi / 1000)) == 870
     assert sercom.units_to_steps(-800) == -870
     assert sercom.units_to_steps(5000) == 1000 and sercom.units_to_steps(-5000) == -1000
-    assert _units(sercom.units_to_steps(600)) == pytest.approx(600, abs=0.5)
+    assert sercom.steps_to_units(sercom.units_to_steps(600)) == pytest.approx(600, abs=0.5)
 
 
 def test_binary_codes_and_layouts():
@@ -115,7 +111,7 @@ def test_the_mock_answers_the_subset_byte_for_byte(transport):
 
         assert ask(b"V\r").startswith(b"v,Version") and ask(b"V\n").endswith(b"clock lockstep)\r\n")
         assert ask(b"D,100,-200\r") == b"d\r\n"
-        assert toy.wheels == pytest.approx((_units(100), _units(-200)))
+        assert toy.wheels == pytest.approx((sercom.steps_to_units(100), sercom.steps_to_units(-200)))
         assert ask(b"E\r") == b"e,100,-200\r\n"
         assert ask(b"n\r") == b"n," + ",".join(map(str, toy.prox())).encode() + b"\r\n"  # lower case accepted
         assert toy.steps == 0  # lock step: the first proximity read does not step
@@ -130,7 +126,7 @@ def test_the_mock_answers_the_subset_byte_for_byte(transport):
         port.write(sercom.chain(sercom.bin_set_speed(300, -1200)))  # set-only chain: no reply at all
         both = ask(sercom.chain(sercom.bin_get("E"), sercom.bin_get("N")), 20)
         assert both[:4] == struct.pack("<hh", 300, -1200) and both[4:] == sercom.pack_prox(toy.prox())
-        assert toy.wheels == pytest.approx((_units(300), _units(-1000)))  # clipped at the firmware limit
+        assert toy.wheels == pytest.approx((sercom.steps_to_units(300), sercom.steps_to_units(-1000)))  # clipped at the firmware limit
         port.write(b"\x00\x00\x00\r\n")  # an idle robot ignores zeros and line ends
         assert ask(b"X,1\r") == b"z,Command not found\r\n"
         assert ask(b"S\r") == b"s\r\n" and toy.wheels == (0.0, 0.0)
@@ -151,7 +147,7 @@ def test_driver_reads_drives_looks_in_both_modes(transport, mode):
             obs = robot.read()
             assert obs.prox == toy.prox() and obs.t == pytest.approx(k * IR_PERIOD_S)
             robot.drive(-300.0 + k, 799.6)
-            assert toy.wheels == pytest.approx((_units(sercom.units_to_steps(-300 + k)), _units(869)))
+            assert toy.wheels == pytest.approx((sercom.steps_to_units(sercom.units_to_steps(-300 + k)), sercom.steps_to_units(869)))
             robot.step()
         assert np.array_equal(robot.look(), toy.frame) and robot.look().shape == (3, 15, 3)
         robot.close()
@@ -165,13 +161,17 @@ def test_driver_reads_drives_looks_in_both_modes(transport, mode):
 def test_period_none_detects_a_lockstep_mock_and_waits_otherwise():
     with _mock("pty") as lock, _mock("pty", clock="x1000") as fast:
         assert SerialEpuck(lock.url).period == 0
-        real = SerialEpuck(fast.url, period=0.02)
-        times = []
-        for _ in range(4):
-            times.append(real.read().t)
-            real.step()
-        real.close()
-    ticks = np.array(times) / 0.02
+        assert_steps_keep_the_clock(SerialEpuck(fast.url, period=0.02), 0.02)
+
+
+def assert_steps_keep_the_clock(robot: Robot, period: float, steps: int = 4) -> None:
+    """A driver paced at `period` reads on that period's grid, one period or more apart; it is closed after."""
+    times = []
+    for _ in range(steps):
+        times.append(robot.read().t)
+        robot.step()
+    robot.close()
+    ticks = np.array(times) / period
     assert np.allclose(ticks, np.round(ticks)) and np.all(np.diff(ticks) >= 1)
 
 
@@ -202,7 +202,7 @@ def test_driver_survives_injected_faults(fault, mode):
         for k in range(20):
             wrong += robot.read().prox != toy.prox()  # always the freshest reading
             robot.drive(200 + k, -200)
-            assert toy.wheels[0] == pytest.approx(_units(sercom.units_to_steps(200 + k)))
+            assert toy.wheels[0] == pytest.approx(sercom.steps_to_units(sercom.units_to_steps(200 + k)))
             robot.step()
         robot.close()
     assert mock.injected[fault] > 0 and robot.faults > 0
@@ -326,7 +326,7 @@ def test_rfc2217_url_through_a_port_server():
             robot = SerialEpuck(bridge.url, period=0)
             assert robot.read().prox == toy.prox()
             robot.drive(250, 250)
-            assert toy.wheels == pytest.approx((_units(272), _units(272)))
+            assert toy.wheels == pytest.approx((sercom.steps_to_units(272), sercom.steps_to_units(272)))
             assert np.array_equal(robot.look(), toy.frame)
             robot.close()
             assert toy.wheels == (0.0, 0.0)

@@ -18,13 +18,9 @@ from bridge.wifi import WifiEpuck
 from seeds.errors import LinkLost, UserError
 from seeds.robot import IR_PERIOD_S, Robot
 from seeds.vision import find_marker, paper_view
-from test_serial import ToyRobot
+from test_serial import ToyRobot, assert_steps_keep_the_clock
 
 FAST = dict(timeout=0.05, reconnect_s=0.5)  # short timeouts: faults cost a timeout each
-
-
-def _units(steps: int) -> float:
-    return sercom.steps_to_units(steps)
 
 
 def _recv(sock: socket.socket, n: int) -> bytes:
@@ -72,11 +68,11 @@ def test_the_mock_answers_byte_for_byte():
         reply = _recv(sock, 105)
         assert reply[0] == wifi.SENSORS and wifi.unpack_prox(reply[1:]) == toy.prox()
         assert reply[1 + wifi.LOCKSTEP_AT] == wifi.LOCKSTEP_TAG and toy.steps == 0  # the first read does not step
-        assert toy.wheels == pytest.approx((_units(100), _units(-200)))
+        assert toy.wheels == pytest.approx((sercom.steps_to_units(100), sercom.steps_to_units(-200)))
         sock.sendall(b"\x00\x13garbage" + wifi.command(300, 300, 0))  # bytes before a packet id are skipped
         sock.sendall(wifi.command(300, 300, wifi.REQUEST_IMAGE))  # the set-only packet got no reply...
         image = _recv(sock, 1 + wifi.IMAGE_BYTES)  # ...so the next byte is the image's header
-        assert image[0] == wifi.IMAGE and toy.wheels == pytest.approx((_units(300), _units(300)))
+        assert image[0] == wifi.IMAGE and toy.wheels == pytest.approx((sercom.steps_to_units(300), sercom.steps_to_units(300)))
         frame = sercom.rgb565_to_rgb(image[1:], wifi.IMAGE_WIDTH, wifi.IMAGE_HEIGHT)
         assert frame.shape == (120, 160, 3) and np.array_equal(paper_view(frame, mock.device.fov), toy.frame)
         sock.sendall(wifi.command(0, 0, wifi.REQUEST_SENSORS | wifi.REQUEST_IMAGE))  # both: the image first
@@ -95,7 +91,7 @@ def test_driver_reads_drives_looks():
             obs = robot.read()  # the robot has the packets before it, in order: the last drive() too
             assert obs.prox == toy.prox() and obs.t == pytest.approx(k * IR_PERIOD_S)
             if k:
-                assert toy.wheels == pytest.approx((_units(sercom.units_to_steps(-301 + k)), _units(869)))
+                assert toy.wheels == pytest.approx((sercom.steps_to_units(sercom.units_to_steps(-301 + k)), sercom.steps_to_units(869)))
             robot.drive(-300.0 + k, 799.6)  # set-only: no reply to wait for
             robot.step()
         assert np.array_equal(robot.look(), toy.frame) and robot.look().shape == (3, 15, 3)
@@ -124,14 +120,7 @@ def test_period_none_detects_a_lockstep_mock_and_waits_otherwise():
     with MockWifi(ToyRobot()) as lock, MockWifi(ToyRobot(), clock="x1000") as fast:
         assert WifiEpuck("127.0.0.1", lock.port).period == 0
         assert WifiEpuck("127.0.0.1", fast.port).period == IR_PERIOD_S
-        real = WifiEpuck("127.0.0.1", fast.port, period=0.02)
-        times = []
-        for _ in range(4):
-            times.append(real.read().t)
-            real.step()
-        real.close()
-    ticks = np.array(times) / 0.02
-    assert np.allclose(ticks, np.round(ticks)) and np.all(np.diff(ticks) >= 1)
+        assert_steps_keep_the_clock(WifiEpuck("127.0.0.1", fast.port, period=0.02), 0.02)
 
 
 def test_no_robot_there_is_a_clear_lost_link():
