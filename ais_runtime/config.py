@@ -26,6 +26,9 @@ class NetworkConfig:
     p_max: float = 1.0  # [R]
     p_init_lo: float = 0.5  # [I] P of a group's lowest-L seed for its own antigen (P follows L's rank)
     p_init_hi: float = 1.0  # [I] P of a group's highest-L seed (all L equal -> the midpoint)
+    # [I] rank a group's seeds by the GA robot they came from (the seed file's order, fittest robot first)
+    # instead of by L, so the network starts as the fittest evolved robot; docs/runtime.md measures both
+    rank_by_robot: bool = False
     p_prior: float = 0.1  # [I] P of an antibody for an antigen it was not evolved for: a last resort, below every seed
     p_kin: float = 0.4  # [I] ... for the kin antigen (near <-> collision on the same side): plausible, still below the seeds
     eta: float = 0.1  # [I] RL step: P += eta * r / MAX_SCORE, so a full Table 4 score moves P by eta

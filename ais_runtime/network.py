@@ -70,14 +70,21 @@ def random_antibodies(rng: np.random.Generator, pool: int = POOL) -> list[list[A
 def initial_paratopes(L: np.ndarray, cfg: NetworkConfig) -> np.ndarray:
     """Home entries of P from the GA scores (antigens x pool): the rank of L within each antigen's group
     (ties share their mean rank), spread evenly over [p_init_lo, p_init_hi]; equal L -> the midpoint.
+    With rank_by_robot, the rank is the seed's place in its group instead (the seed file lists the
+    behaviours of the fittest robot first), whatever L says.
 
     Ranks, not L itself: L is cumulative, so its size grows with how long the GA robot met the antigen
     (seed L values span 0 to tens of thousands); only the order within a group compares like with like.
     """
-    above = (L[:, :, None] > L[:, None, :]).sum(axis=2)
-    ties = (L[:, :, None] == L[:, None, :]).sum(axis=2) - 1
     n = L.shape[1]
-    unit = (above + ties / 2) / (n - 1) if n > 1 else np.full(L.shape, 0.5)
+    if n == 1:
+        return np.full(L.shape, (cfg.p_init_lo + cfg.p_init_hi) / 2)
+    if cfg.rank_by_robot:
+        unit = np.broadcast_to(np.arange(n - 1, -1, -1) / (n - 1), L.shape)
+    else:
+        above = (L[:, :, None] > L[:, None, :]).sum(axis=2)
+        ties = (L[:, :, None] == L[:, None, :]).sum(axis=2) - 1
+        unit = (above + ties / 2) / (n - 1)
     return cfg.p_init_lo + (cfg.p_init_hi - cfg.p_init_lo) * unit
 
 

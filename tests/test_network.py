@@ -378,6 +378,16 @@ def test_initial_paratopes_follow_the_rank_of_L_within_each_group():
     ]))
 
 
+def test_rank_by_robot_starts_each_group_from_the_fittest_robot_whatever_l_says():
+    Ls = (0, 10, 20, 30, 40)  # L ranks the fittest robot's seed (listed first) last
+    by_robot = initial_paratopes(np.array([Ls] * N_ANTIGENS, float), NetworkConfig(rank_by_robot=True))
+    assert by_robot == pytest.approx(np.tile([1.0, 0.875, 0.75, 0.625, 0.5], (N_ANTIGENS, 1)))
+    a = int(Antigen.MARKER_SEEN)
+    for cfg, first in ((NetworkConfig(), POOL - 1), (NetworkConfig(rank_by_robot=True), 0)):
+        net = Network(seeded(np.random.default_rng(0), Ls), np.random.default_rng(0), cfg, idiotypic=False, frozen=True)
+        assert net.step(a, 0.0, None) == a * POOL + first
+
+
 # -- the config: TOML, value checks ------------------------------------------------------------------
 
 
