@@ -10,7 +10,6 @@ import sys
 import typer
 
 from seeds import MAX_SEED
-from seeds.errors import UserError
 
 WORLD = typer.Option("world1", "--world", help="World name or .toml file of the simulated e-puck.")
 SEED = typer.Option(0, "--seed", min=0, max=MAX_SEED, help="Seed of the sim's noise and of the fault draws.")
@@ -56,7 +55,8 @@ def mock_wifi(
     world: str = WORLD,
     seed: int = SEED,
     clock: str = CLOCK,
-    port: int = typer.Option(0, "--port", help="Listen on 127.0.0.1:PORT (0: any free port; a real e-puck2 uses 1000)."),
+    port: int = typer.Option(0, "--port", min=0, max=65535,
+                             help="Listen on 127.0.0.1:PORT (0: any free port; a real e-puck2 uses 1000)."),
     drop: float = DROP,
     garble: float = GARBLE,
     truncate: float = TRUNCATE,
@@ -69,8 +69,6 @@ def mock_wifi(
     stdout: drive it with --robot wifi:HOST:PORT); then the supervisor's events as JSON lines."""
     from bridge.mock_wifi import MockWifi
 
-    if not 0 <= port <= 65535:
-        raise UserError(f"--port {port}: a port number 0-65535 expected")
     serve_mock(lambda robot, **kw: MockWifi(robot, port=port, **kw), world=world, seed=seed, clock=clock,
                gui=gui, drop=drop, garble=garble, truncate=truncate, delay=delay, delay_ms=delay_ms,
                disconnect_after=disconnect_after)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import typer
 
-from seeds.errors import UserError
 from seedtool.mock_cmd import (CLOCK, DELAY, DELAY_MS, DISCONNECT_AFTER, DROP, GARBLE, GUI, SEED, TRUNCATE, WORLD,
                                serve_mock)
 
@@ -13,7 +12,8 @@ def mock_serial(
     world: str = WORLD,
     seed: int = SEED,
     clock: str = CLOCK,
-    tcp: int = typer.Option(None, "--tcp", help="Listen on 127.0.0.1:PORT (0: any free port) instead of a pty."),
+    tcp: int = typer.Option(None, "--tcp", min=0, max=65535,
+                            help="Listen on 127.0.0.1:PORT (0: any free port) instead of a pty."),
     drop: float = DROP,
     garble: float = GARBLE,
     truncate: float = TRUNCATE,
@@ -26,8 +26,6 @@ def mock_serial(
     127.0.0.1; then the supervisor's events as JSON lines."""
     from bridge.mock_serial import MockSerial
 
-    if tcp is not None and not 0 <= tcp <= 65535:
-        raise UserError(f"--tcp {tcp}: a port number 0-65535 expected")
     serve_mock(lambda robot, **kw: MockSerial(robot, tcp_port=tcp, **kw), world=world, seed=seed, clock=clock,
                gui=gui, drop=drop, garble=garble, truncate=truncate, delay=delay, delay_ms=delay_ms,
                disconnect_after=disconnect_after)

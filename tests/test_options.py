@@ -19,7 +19,7 @@ BAD = {
     "bench sim": [["--workers", HUGE], ["--episodes", "0"], ["--seconds", "0"], ["--world", ""]],
     "mock serial": [["--seed", "-1"], ["--drop", "nan"], ["--garble", "2"], ["--delay-ms", "inf"], ["--clock", "x0"],
                     ["--clock", "xinf"], ["--tcp", "70000"], ["--disconnect-after", "-1"], ["--world", ""]],
-    "mock wifi": [["--port", "70000"], ["--delay-ms", "nan"], ["--seed", HUGE], ["--clock", "x-1"]],
+    "mock wifi": [["--port", "70000"], ["--port", "-1"], ["--delay-ms", "nan"], ["--seed", HUGE], ["--clock", "x-1"]],
     "mock zenoh": [["--seed", HUGE], ["--name", "a/b"], ["--clock", "x0"], ["--name", ""]],
     "serve": [["--robot", "zenoh:x"], ["--robot", "sim:world1", "--seed", "-5"], ["--clock", "fast"]],
     "experiment ga": [["--repeats", HUGE], ["--hand-runs", "100001"], ["--scenarios", ","], ["--scenarios", "single-9999"],
