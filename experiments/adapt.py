@@ -22,7 +22,7 @@ from experiments.episodes import episode_spec
 from experiments.gap import LEVELS, NEUTRAL
 from experiments.paper import SIGNIFICANCE as SIG
 from experiments.report import level, markdown_table, write_csv
-from experiments.runner import Unit, derived_seed
+from experiments.units import Unit, derived_seed
 from experiments.stats import (
     mann_whitney_confidence,
     mean,

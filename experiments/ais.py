@@ -17,7 +17,7 @@ from ais_runtime.controllers import AIS, HAND, reference_seeds
 from experiments.episodes import episode_spec
 from experiments.paper import SIGNIFICANCE as SIG
 from experiments.report import level, markdown_table, write_csv
-from experiments.runner import Unit, derived_seed
+from experiments.units import Unit, derived_seed
 from experiments.stats import confidence, mean, proportion_confidence
 from seeds.files import write_atomic
 from seeds.metrics import quality

@@ -15,6 +15,7 @@ import multiprocessing
 import os
 import signal
 import sys
+from collections import Counter
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
@@ -23,7 +24,7 @@ from zlib import crc32
 from experiments.episodes import run_unit as run_episode
 from experiments.ga import run_reeval
 from experiments.ga import run_unit as run_ga
-from experiments.units import Unit, derived_seed  # noqa: F401  (derived_seed: still imported from here by ais.py)
+from experiments.units import Unit
 from ga.evaluate import SCHEDULER_TIMEOUT_S
 from seeds import __version__
 from seeds.errors import UserError
@@ -97,28 +98,22 @@ class Store:
         doc = {"format": RESULT_FORMAT, "key": unit.key, "spec": unit.spec, "result": result, "tool_version": __version__}
         write_atomic(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
 
+    def _docs(self, prefix: str = ""):
+        """Every readable stored result document under prefix (a folder), in path order."""
+        for path in sorted((self.out / RESULTS / prefix).rglob("*.json")):
+            if not path.name.startswith("."):
+                doc = self._read(path, "left out")
+                if doc is not None:
+                    yield doc
+
     def scan(self, prefix: str) -> dict[str, dict]:
         """Every stored result whose key starts with prefix (a folder), by key."""
-        root = self.out / RESULTS
-        found = {}
-        for path in sorted((root / prefix).rglob("*.json")):
-            if path.name.startswith("."):
-                continue
-            doc = self._read(path, "left out")
-            if doc is not None:
-                found[doc["key"]] = doc["result"]
-        return found
+        return {doc["key"]: doc["result"] for doc in self._docs(prefix)}
 
     def versions(self) -> dict[tuple[str, str], int]:
         """How many stored results each (top folder, tool version) has: a resumed experiment may hold
         units made by an earlier seedtool."""
-        counts: dict[tuple[str, str], int] = {}
-        for path in sorted((self.out / RESULTS).rglob("*.json")):
-            doc = None if path.name.startswith(".") else self._read(path, "left out")
-            if doc is not None:
-                label = (doc["key"].split("/")[0], str(doc.get("tool_version", "?")))
-                counts[label] = counts.get(label, 0) + 1
-        return counts
+        return dict(Counter((doc["key"].split("/")[0], str(doc.get("tool_version", "?"))) for doc in self._docs()))
 
     def write_config(self, name: str, config: dict) -> None:
         write_atomic(self.out / f"{name}.json", json.dumps(config, indent=2) + "\n")
