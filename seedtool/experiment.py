@@ -224,8 +224,8 @@ def adapt(
                                     "world2 (default: seeds/reference/<NAME>-5x5.seed.json)."),
     config: Path = typer.Option(None, "--config", help="TOML file overriding the network constants "
                                 "(docs/runtime.md); recorded in every episode, so use another --out."),
-    picture: str = typer.Option("trap-world2-seeds", "--picture", help="Situation of the one-run picture "
-                                "(full network, episode 0), or none (default: trap-world2-seeds)."),
+    picture: str = typer.Option("trap-world1-seeds", "--picture", help="Situation of the one-run picture "
+                                "(full network, episode 0), or none (default: trap-world1-seeds)."),
     out: Path = typer.Option(None, "--out", help=_OUT),
     workers: int = typer.Option(None, "--workers", min=1, help=_WORKERS),
     seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, max=MAX_SEED, help="Seed every episode's seed is derived from."),
