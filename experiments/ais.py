@@ -68,7 +68,8 @@ def conditions(sources: dict[str, Path]) -> dict[str, dict]:
 
 
 def units(trial: str, worlds: list[str], conds: dict[str, dict], repeats: int, seed: int,
-          perturbations: dict[str, dict | None] | None = None) -> list[Unit]:
+          perturbations: dict[str, dict | None] | None = None, config: dict | None = None) -> list[Unit]:
+    """Every episode; `config`: network constants that differ from the defaults (every network gets them)."""
     from sim.world import world_spec
 
     found = []
@@ -80,7 +81,7 @@ def units(trial: str, worlds: list[str], conds: dict[str, dict], repeats: int, s
                     where = f"{trial}/{name}/{cond}" if level == "-" else f"{trial}/{name}/{level}/{cond}"
                     found.append(Unit(f"{where}/e{k:03d}", episode_spec(
                         spec, ctl["controller"], derived_seed(seed, trial, name, k), ablation=ctl["ablation"],
-                        seeds=ctl["seeds"], perturbation=pert)))
+                        seeds=ctl["seeds"], perturbation=pert, config=None if ctl["controller"] == HAND else config)))
     return found
 
 

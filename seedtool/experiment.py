@@ -59,6 +59,18 @@ def _header(kind: str, store, workers: int, backend: str, seed: int, extra: str 
             f"{workers} workers; host {platform.node()} ({os.cpu_count()} CPUs); seedtool {__version__}.{mixed} {extra}\n")
 
 
+CONFIG = typer.Option(None, "--config", help="TOML file overriding the network constants (docs/runtime.md); "
+                      "recorded in every episode, so use another --out.")
+
+
+def _network_changes(config: Path | None) -> dict | None:
+    """The constants of the --config file that differ from the defaults (None: none); UserError if it is bad."""
+    from ais_runtime.config import NetworkConfig, load_config
+
+    defaults = NetworkConfig().to_dict()
+    return {k: v for k, v in load_config(config).to_dict().items() if v != defaults[k]} or None
+
+
 def _episode_line(r: dict) -> str:
     q = "-" if r["q"] is None else f"{r['q']:.1f}"
     return f"{'completed' if r['completed'] else 'FAILED'} t {r['time_s']:.0f}s c {r['collisions']} q {q}"
@@ -160,6 +172,7 @@ def ais(
     worlds: str = typer.Option(None, "--worlds", help="Comma-separated worlds (default: world1,world2,world3)."),
     seeds: list[str] = typer.Option(None, "--seeds", help="NAME=FILE: run this seed file as seeded-NAME (repeatable) "
                                     "(default: seeds/reference/world1-5x5 and world2-5x5)."),
+    config: Path = CONFIG,
     out: Path = typer.Option(None, "--out", help=_OUT),
     workers: int = typer.Option(None, "--workers", min=1, help=_WORKERS),
     seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, max=MAX_SEED, help="Seed every episode's seed is derived from."),
@@ -173,9 +186,10 @@ def ais(
     from experiments.runner import run_units
 
     chosen = _split(worlds, exp.WORLDS, "--worlds")
+    changed = _network_changes(config)
     store, n, backend = _common(out, "ais", workers, backend, scheduler)
     conds, notes = _trial_conditions(seeds)
-    units = exp.units("ais", chosen, conds, repeats or exp.REPEATS, seed)
+    units = exp.units("ais", chosen, conds, repeats or exp.REPEATS, seed, config=changed)
     run_units(units, store, backend=backend, workers=n, scheduler=scheduler, progress=_progress(quiet, _episode_line))
     path = exp.write_report(store.out, store.scan("ais"), _header("ais", store, n, backend, seed), notes)
     typer.echo(f"report: {path}")
@@ -188,6 +202,7 @@ def gap(
     levels: str = typer.Option(None, "--levels", help="Comma-separated perturbation levels (default: all; see docs/experiments.md)."),
     seeds: list[str] = typer.Option(None, "--seeds", help="NAME=FILE: run this seed file as seeded-NAME (repeatable) "
                                     "(default: seeds/reference/world1-5x5 and world2-5x5)."),
+    config: Path = CONFIG,
     out: Path = typer.Option(None, "--out", help=_OUT),
     workers: int = typer.Option(None, "--workers", min=1, help=_WORKERS),
     seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, max=MAX_SEED, help="Seed every episode's seed is derived from."),
@@ -206,10 +221,11 @@ def gap(
         raise UserError(f"--levels: unknown level {unknown[0]!r}; known: {', '.join(exp.LEVELS)}")
     if exp.NEUTRAL not in chosen:
         chosen.insert(0, exp.NEUTRAL)
+    changed = _network_changes(config)
     store, n, backend = _common(out, "gap", workers, backend, scheduler)
     conds, notes = _trial_conditions(seeds)
     units = trials.units("gap", [world or exp.WORLD], conds, repeats or exp.REPEATS, seed,
-                         {lv: exp.LEVELS[lv] for lv in chosen})
+                         {lv: exp.LEVELS[lv] for lv in chosen}, config=changed)
     run_units(units, store, backend=backend, workers=n, scheduler=scheduler, progress=_progress(quiet, _episode_line))
     path = exp.write_report(store.out, store.scan("gap"), _header("gap", store, n, backend, seed), notes)
     typer.echo(f"report: {path}")
@@ -222,8 +238,7 @@ def adapt(
                                    "docs/runtime.md)."),
     seeds: list[str] = typer.Option(None, "--seeds", help="NAME=FILE: the seed file for source NAME, world1 or "
                                     "world2 (default: seeds/reference/<NAME>-5x5.seed.json)."),
-    config: Path = typer.Option(None, "--config", help="TOML file overriding the network constants "
-                                "(docs/runtime.md); recorded in every episode, so use another --out."),
+    config: Path = CONFIG,
     picture: str = typer.Option("trap-world1-seeds", "--picture", help="Situation of the one-run picture "
                                 "(full network, episode 0), or none (default: trap-world1-seeds)."),
     out: Path = typer.Option(None, "--out", help=_OUT),
@@ -235,7 +250,6 @@ def adapt(
 ) -> None:
     """Where adaptation matters: seeds in other worlds, under the reality gap, sabotaged, and in a trap
     world; the full network against RL only, frozen concentrations, the stall mimic, unseeded and hand."""
-    from ais_runtime.config import NetworkConfig, load_config
     from experiments import adapt as exp
     from experiments.ais import seed_sources, warn
     from experiments.runner import run_units
@@ -252,8 +266,7 @@ def adapt(
         notes.append(f"{sit.name}: no seeds for {sit.source}; not run")
     chosen = [s for s in chosen if s.source in sources]
     warn(notes)
-    defaults = NetworkConfig().to_dict()
-    changed = {k: v for k, v in load_config(config).to_dict().items() if v != defaults[k]} or None
+    changed = _network_changes(config)
     store, n, backend = _common(out, "adapt", workers, backend, scheduler)
     units = exp.units(chosen, sources, repeats or exp.REPEATS, seed, changed)
     began = time.perf_counter()

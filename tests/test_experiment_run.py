@@ -40,6 +40,19 @@ def _ga(world, out, **kw):
     experiment.ga(**args)
 
 
+def test_a_network_config_reaches_every_network_episode_and_no_hand_episode():
+    conds, _ = ais.seed_sources(None)
+    conditions = ais.conditions(conds)
+    plain = ais.units("ais", ["world1"], conditions, 2, 0)
+    tuned = ais.units("ais", ["world1"], conditions, 2, 0, config={"b_idio": 0.2})
+    assert [u.key for u in tuned] == [u.key for u in plain]
+    for a, b in zip(plain, tuned):
+        assert "config" not in a.spec  # the defaults leave every spec (and so every stored result) as it was
+        hand = a.spec["controller"] == "hand"
+        assert b.spec.get("config") == (None if hand else {"b_idio": 0.2})
+        assert {k: v for k, v in b.spec.items() if k != "config"} == a.spec
+
+
 def test_ga_experiment_end_to_end_and_rerun_is_a_no_op(worlds, tmp_path):
     out = tmp_path / "exp"
     _ga(worlds / "open.toml", out)

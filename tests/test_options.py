@@ -24,10 +24,11 @@ BAD = {
     "serve": [["--robot", "zenoh:x"], ["--robot", "sim:world1", "--seed", "-5"], ["--clock", "fast"]],
     "experiment ga": [["--repeats", HUGE], ["--hand-runs", "100001"], ["--scenarios", ","], ["--scenarios", "single-9999"],
                       ["--seed", str(MAX_SEED + 1)], ["--workers", "100000"], ["--backend", "x"], ["--out", "/proc/x"]],
-    "experiment ais": [["--repeats", "0"], ["--worlds", ","], ["--seed", "-1"], ["--out", "/proc/x"]],
+    "experiment ais": [["--repeats", "0"], ["--worlds", ","], ["--seed", "-1"], ["--out", "/proc/x"],
+                       ["--config", "/nonexistent.toml"]],
     "experiment adapt": [["--repeats", HUGE], ["--seed", str(MAX_SEED + 1)], ["--workers", "100000"],
                          ["--config", "/nonexistent.toml"]],
-    "experiment gap": [["--repeats", HUGE], ["--levels", "nope"]],
+    "experiment gap": [["--repeats", HUGE], ["--levels", "nope"], ["--config", "/nonexistent.toml"]],
 }
 
 
