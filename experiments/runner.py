@@ -51,6 +51,16 @@ def execute(spec: dict) -> dict:
 # --- the store -------------------------------------------------------------------------------------
 
 
+# Where a unit keeps its scratch files, not what it computes: a stored result still belongs to its unit
+# after the experiment folder was moved or copied (a finished GA run no longer needs its run directory;
+# an unfinished one resumes from the copy the new location's spec names).
+LOCATION_KEYS = ("scratch",)
+
+
+def _what(spec: dict) -> dict:
+    return {k: v for k, v in spec.items() if k not in LOCATION_KEYS} if isinstance(spec, dict) else spec
+
+
 class Store:
     """Finished units' results under <out>/results/<key>.json."""
 
@@ -72,7 +82,7 @@ class Store:
         doc = self._read(path, "running it again")
         if doc is None:
             return None
-        if doc["spec"] != unit.spec:
+        if _what(doc["spec"]) != _what(unit.spec):
             raise UserError(f"--out {self.out}: {path.relative_to(self.out)} holds a run of another "
                             f"configuration; choose another --out")
         return doc["result"]

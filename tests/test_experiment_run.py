@@ -79,6 +79,10 @@ def test_ga_experiment_end_to_end_and_rerun_is_a_no_op(worlds, tmp_path):
     assert {f: f.stat().st_mtime_ns for f in files} == before
     with pytest.raises(UserError, match="another configuration"):
         _ga(worlds / "open.toml", out, seed=5)
+    moved = out.rename(tmp_path / "moved")  # a moved (or copied) experiment folder is still the same experiment
+    _ga(worlds / "open.toml", moved)
+    assert {f: f.stat().st_mtime_ns for f in sorted((moved / RESULTS).rglob("*.json"))} == {
+        moved / f.relative_to(out): t for f, t in before.items()}
 
 
 def test_reevaluation_seeds_are_the_same_for_every_scheme_and_run(worlds, tmp_path):
