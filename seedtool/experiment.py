@@ -71,6 +71,10 @@ def _network_changes(config: Path | None) -> dict | None:
     return {k: v for k, v in load_config(config).to_dict().items() if v != defaults[k]} or None
 
 
+def _changes_line(changed: dict | None) -> str:
+    return f"Network constants changed from the defaults: {changed}. " if changed else ""
+
+
 def _episode_line(r: dict) -> str:
     q = "-" if r["q"] is None else f"{r['q']:.1f}"
     return f"{'completed' if r['completed'] else 'FAILED'} t {r['time_s']:.0f}s c {r['collisions']} q {q}"
@@ -191,7 +195,8 @@ def ais(
     conds, notes = _trial_conditions(seeds)
     units = exp.units("ais", chosen, conds, repeats or exp.REPEATS, seed, config=changed)
     run_units(units, store, backend=backend, workers=n, scheduler=scheduler, progress=_progress(quiet, _episode_line))
-    path = exp.write_report(store.out, store.scan("ais"), _header("ais", store, n, backend, seed), notes)
+    path = exp.write_report(store.out, store.scan("ais"), _header("ais", store, n, backend, seed, _changes_line(changed)),
+                            notes)
     typer.echo(f"report: {path}")
 
 
@@ -227,7 +232,8 @@ def gap(
     units = trials.units("gap", [world or exp.WORLD], conds, repeats or exp.REPEATS, seed,
                          {lv: exp.LEVELS[lv] for lv in chosen}, config=changed)
     run_units(units, store, backend=backend, workers=n, scheduler=scheduler, progress=_progress(quiet, _episode_line))
-    path = exp.write_report(store.out, store.scan("gap"), _header("gap", store, n, backend, seed), notes)
+    path = exp.write_report(store.out, store.scan("gap"), _header("gap", store, n, backend, seed, _changes_line(changed)),
+                            notes)
     typer.echo(f"report: {path}")
 
 
@@ -274,7 +280,7 @@ def adapt(
     wall = time.perf_counter() - began
     results = store.scan(exp.TRIAL)
     sim_s = sum(results[u.key]["time_s"] for u in units if u.key in results)
-    extra = (f"Network constants changed from the defaults: {changed}. " if changed else "") + (
+    extra = _changes_line(changed) + (
              f"This invocation: {len(units)} episodes ({sim_s:.0f} simulated s) in {wall:.0f} s wall, "
              f"{sim_s / max(wall, 1e-9):.0f}x real time on {n} workers (finished episodes of an earlier "
              f"invocation are not re-run and cost nothing here).")
