@@ -19,10 +19,19 @@ app = typer.Typer(no_args_is_help=True, help="The paper's experiments and the im
 DEFAULT_SEED = 0
 MAX_REPEATS = 10_000  # our choice: runs or episodes per scenario, condition or level (the paper's most is 240)
 
-_OUT = "Experiment directory; re-run with the same one to resume (default: runs/experiment-<kind>)."
-_WORKERS = "Units run side by side (local processes or LocalCluster workers) (default: the number of CPUs)."
-_BACKEND = "local: processes on this machine; dask: a Dask cluster (--scheduler, else a LocalCluster)."
-_SCHEDULER = "Dask scheduler address, e.g. tcp://host:8786 (implies --backend dask)."
+# The options every experiment shares (the episode trials also share their seed, quiet and seeds help).
+OUT = typer.Option(None, "--out", help="Experiment directory; re-run with the same one to resume (default: runs/experiment-<kind>).")
+WORKERS = typer.Option(None, "--workers", min=1, help="Units run side by side (local processes or LocalCluster workers) "
+                       "(default: the number of CPUs).")
+BACKEND = typer.Option("local", "--backend", help="local: processes on this machine; dask: a Dask cluster (--scheduler, "
+                       "else a LocalCluster).")
+SCHEDULER = typer.Option(None, "--scheduler", help="Dask scheduler address, e.g. tcp://host:8786 (implies --backend dask).")
+EPISODE_SEED = typer.Option(DEFAULT_SEED, "--seed", min=0, max=MAX_SEED, help="Seed every episode's seed is derived from.")
+EPISODE_QUIET = typer.Option(False, "--quiet", "-q", help="No line per finished episode.")
+TRIAL_SEEDS = typer.Option(None, "--seeds", help="NAME=FILE: run this seed file as seeded-NAME (repeatable) "
+                           "(default: seeds/reference/world1-5x5 and world2-5x5).")
+CONFIG = typer.Option(None, "--config", help="TOML file overriding the network constants (docs/runtime.md); "
+                      "recorded in every episode, so use another --out.")
 
 
 def _common(out: Path | None, kind: str, workers: int | None, backend: str, scheduler: str | None):
@@ -57,10 +66,6 @@ def _header(kind: str, store, workers: int, backend: str, seed: int, extra: str 
         + ", ".join(f"{prefix} {version} ({n})" for (prefix, version), n in sorted(made.items())) + ".")
     return (f"Command: `seedtool {' '.join(sys.argv[1:])}`  \nout: `{store.out}`; --seed {seed}; backend {backend}, "
             f"{workers} workers; host {platform.node()} ({os.cpu_count()} CPUs); seedtool {__version__}.{mixed} {extra}\n")
-
-
-CONFIG = typer.Option(None, "--config", help="TOML file overriding the network constants (docs/runtime.md); "
-                      "recorded in every episode, so use another --out.")
 
 
 def _network_changes(config: Path | None) -> dict | None:
@@ -108,16 +113,16 @@ def ga(
     scenarios: str = typer.Option(None, "--scenarios", help="Comma-separated schemes (default: single-25,single-40,single-50,5x5,5x8,5x10)."),
     hand_runs: int = typer.Option(None, "--hand-runs", min=0, max=MAX_REPEATS, help="Hand-designed controller runs (default: 240, section 5.1)."),
     generations: int = typer.Option(None, "--generations", min=1, help="Cap on each GA run's generations (not the paper's; for quick checks)."),
-    out: Path = typer.Option(None, "--out", help=_OUT),
-    workers: int = typer.Option(None, "--workers", min=1, help=_WORKERS),
+    out: Path = OUT,
+    workers: int = WORKERS,
     seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, max=MAX_SEED, help="Seed every run's seed is derived from."),
     collision_rule: str = typer.Option(None, "--collision-rule", help="What counts as a collision: steps, onset or contact (default: steps; docs/sim.md)."),
     eval_repeats: int = typer.Option(1, "--eval-repeats", min=1, help="Episodes per GA evaluation, t and c their means (default: 1, the paper's)."),
     crn: bool = typer.Option(False, "--crn", help="Common random numbers: every robot of a generation gets the same episode seeds."),
     mutation: str = typer.Option(None, "--mutation", help="Out-of-range mutations: reflect or clip (seedtool 0.1.0) (default: reflect)."),
     reeval: int = typer.Option(None, "--reeval", min=0, max=MAX_REPEATS, help="Fresh seeds each run's final five are re-run on (default: 20); 0: none."),
-    backend: str = typer.Option("local", "--backend", help=_BACKEND),
-    scheduler: str = typer.Option(None, "--scheduler", help=_SCHEDULER),
+    backend: str = BACKEND,
+    scheduler: str = SCHEDULER,
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No line per finished run."),
 ) -> None:
     """Tables 6-10: the GA scenarios of section 5.1 and the hand-designed controller, with t-tests and
@@ -174,15 +179,14 @@ def _trial_conditions(given: list[str] | None):
 def ais(
     repeats: int = typer.Option(None, "--repeats", min=1, max=MAX_REPEATS, help="Episodes per condition and world (default: 20)."),
     worlds: str = typer.Option(None, "--worlds", help="Comma-separated worlds (default: world1,world2,world3)."),
-    seeds: list[str] = typer.Option(None, "--seeds", help="NAME=FILE: run this seed file as seeded-NAME (repeatable) "
-                                    "(default: seeds/reference/world1-5x5 and world2-5x5)."),
+    seeds: list[str] = TRIAL_SEEDS,
     config: Path = CONFIG,
-    out: Path = typer.Option(None, "--out", help=_OUT),
-    workers: int = typer.Option(None, "--workers", min=1, help=_WORKERS),
-    seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, max=MAX_SEED, help="Seed every episode's seed is derived from."),
-    backend: str = typer.Option("local", "--backend", help=_BACKEND),
-    scheduler: str = typer.Option(None, "--scheduler", help=_SCHEDULER),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="No line per finished episode."),
+    out: Path = OUT,
+    workers: int = WORKERS,
+    seed: int = EPISODE_SEED,
+    backend: str = BACKEND,
+    scheduler: str = SCHEDULER,
+    quiet: bool = EPISODE_QUIET,
 ) -> None:
     """Seeded idiotypic network vs idiotypic-off vs unseeded vs hand-designed, in each world; seeds
     evolved in one world also run in the others."""
@@ -205,15 +209,14 @@ def gap(
     repeats: int = typer.Option(None, "--repeats", min=1, max=MAX_REPEATS, help="Episodes per controller and level (default: 10)."),
     world: str = typer.Option(None, "--world", help="World (default: world1)."),
     levels: str = typer.Option(None, "--levels", help="Comma-separated perturbation levels (default: all; see docs/experiments.md)."),
-    seeds: list[str] = typer.Option(None, "--seeds", help="NAME=FILE: run this seed file as seeded-NAME (repeatable) "
-                                    "(default: seeds/reference/world1-5x5 and world2-5x5)."),
+    seeds: list[str] = TRIAL_SEEDS,
     config: Path = CONFIG,
-    out: Path = typer.Option(None, "--out", help=_OUT),
-    workers: int = typer.Option(None, "--workers", min=1, help=_WORKERS),
-    seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, max=MAX_SEED, help="Seed every episode's seed is derived from."),
-    backend: str = typer.Option("local", "--backend", help=_BACKEND),
-    scheduler: str = typer.Option(None, "--scheduler", help=_SCHEDULER),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="No line per finished episode."),
+    out: Path = OUT,
+    workers: int = WORKERS,
+    seed: int = EPISODE_SEED,
+    backend: str = BACKEND,
+    scheduler: str = SCHEDULER,
+    quiet: bool = EPISODE_QUIET,
 ) -> None:
     """Reality gap: every controller under the simulator's perturbation knobs, against the unperturbed model."""
     from experiments import ais as trials
@@ -247,12 +250,12 @@ def adapt(
     config: Path = CONFIG,
     picture: str = typer.Option("trap-world1-seeds", "--picture", help="Situation of the one-run picture "
                                 "(full network, episode 0), or none (default: trap-world1-seeds)."),
-    out: Path = typer.Option(None, "--out", help=_OUT),
-    workers: int = typer.Option(None, "--workers", min=1, help=_WORKERS),
-    seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, max=MAX_SEED, help="Seed every episode's seed is derived from."),
-    backend: str = typer.Option("local", "--backend", help=_BACKEND),
-    scheduler: str = typer.Option(None, "--scheduler", help=_SCHEDULER),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="No line per finished episode."),
+    out: Path = OUT,
+    workers: int = WORKERS,
+    seed: int = EPISODE_SEED,
+    backend: str = BACKEND,
+    scheduler: str = SCHEDULER,
+    quiet: bool = EPISODE_QUIET,
 ) -> None:
     """Where adaptation matters: seeds in other worlds, under the reality gap, sabotaged, and in a trap
     world; the full network against RL only, frozen concentrations, the stall mimic, unseeded and hand."""
