@@ -236,18 +236,18 @@ def test_a_vanished_pty_is_a_lost_link_not_a_termios_crash():
         robot.close()
 
 
-def test_reconnects_to_a_robot_that_comes_back():
-    first = _mock("tcp", faults=Faults(disconnect_after=8)).start()
-    port = int(first.url.rsplit(":", 1)[1])
+def assert_reconnects_after_a_reboot(first, restart, connect) -> None:
+    """`first` (started, dropping its link after 8 requests) is replaced, once it has stopped, by
+    restart(toy) on the same port; the driver connect() gives gets through, reconnecting exactly once."""
     toy = ToyRobot()
-    second: list[MockSerial] = []
+    second = []
 
     def reboot() -> None:
         first.wait_event("stopped", 5.0)
-        second.append(MockSerial(toy, tcp_port=port).start())
+        second.append(restart(toy).start())
 
     threading.Thread(target=reboot, daemon=True).start()
-    robot = SerialEpuck(first.url, period=0, reconnect_s=5.0)
+    robot = connect()
     try:
         for _ in range(10):
             robot.read()
@@ -258,6 +258,13 @@ def test_reconnects_to_a_robot_that_comes_back():
         first.stop()
         for m in second:
             m.stop()
+
+
+def test_reconnects_to_a_robot_that_comes_back():
+    first = _mock("tcp", faults=Faults(disconnect_after=8)).start()
+    port = int(first.url.rsplit(":", 1)[1])
+    assert_reconnects_after_a_reboot(first, lambda toy: MockSerial(toy, tcp_port=port),
+                                     lambda: SerialEpuck(first.url, period=0, reconnect_s=5.0))
 
 
 class _PtyPort(serial.Serial):

@@ -18,7 +18,7 @@ from bridge.wifi import WifiEpuck
 from seeds.errors import LinkLost, UserError
 from seeds.robot import IR_PERIOD_S, Robot
 from seeds.vision import find_marker, paper_view
-from test_serial import ToyRobot, assert_steps_keep_the_clock
+from test_serial import ToyRobot, assert_reconnects_after_a_reboot, assert_steps_keep_the_clock
 
 FAST = dict(timeout=0.05, reconnect_s=0.5)  # short timeouts: faults cost a timeout each
 
@@ -188,25 +188,8 @@ def test_a_connection_dropped_mid_run_is_a_lost_link_with_the_motors_stopped():
 
 def test_reconnects_to_a_robot_that_comes_back():
     first = MockWifi(ToyRobot(), faults=Faults(disconnect_after=8)).start()
-    toy = ToyRobot()
-    second: list[MockWifi] = []
-
-    def reboot() -> None:
-        first.wait_event("stopped", 5.0)
-        second.append(MockWifi(toy, port=first.port).start())
-
-    threading.Thread(target=reboot, daemon=True).start()
-    robot = WifiEpuck("127.0.0.1", first.port, reconnect_s=5.0)
-    try:
-        for _ in range(10):
-            robot.read()
-            robot.drive(100, 100)
-        assert robot.reconnects == 1 and robot.read().prox == toy.prox()
-    finally:
-        robot.close()
-        first.stop()
-        for m in second:
-            m.stop()
+    assert_reconnects_after_a_reboot(first, lambda toy: MockWifi(toy, port=first.port),
+                                     lambda: WifiEpuck("127.0.0.1", first.port, reconnect_s=5.0))
 
 
 # --- the mock's safety ---
