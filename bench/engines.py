@@ -4,9 +4,10 @@
         every IR and camera ray and every contact push-out of the compiled engine against pybullet's
         on N random poses per world (poses where the robot's body is clear of every solid for the
         rays, poses where it penetrates one for the push-outs); worst and typical errors as JSON.
-    python bench/engines.py outcomes --engines a,b[,c] --seeds FIRST-LAST --out DIR [--workers N]
+    python bench/engines.py outcomes --engines a,b[,c] --seeds FIRST-LAST[,WORLD=FIRST-LAST...] --out DIR
         the hand-designed controller and the network on the world's reference seeds, one episode per
-        seed, world and engine (a resumable experiment store in DIR); every episode's outcome into
+        seed, world and engine (a resumable experiment store in DIR; a WORLD= range replaces the common one
+        for that world; --workers N side by side); every episode's outcome into
         DIR/episodes.csv and the comparisons of every other engine against the first into
         DIR/tests.csv and DIR/tests.md: completion (Fisher, paired McNemar), time, collisions and
         doors (Mann-Whitney, Kolmogorov-Smirnov, paired Wilcoxon), p-values with Holm's correction
@@ -162,18 +163,19 @@ def _push_outs(world, comp, bull, rng, poses: int) -> dict:
 # --- outcomes -----------------------------------------------------------------------------------
 
 
-def outcome_units(engines: list[str], seeds: range, worlds=OUTCOME_WORLDS):
+def outcome_units(engines: list[str], seeds: dict[str, range]):
+    """The episodes of every world of seeds (a world's episode seeds), controller and engine."""
     from ais_runtime.controllers import AIS, HAND, reference_seeds
     from experiments.episodes import episode_spec
     from experiments.units import Unit
 
     found = []
-    for world in worlds:
+    for world, world_seeds in seeds.items():
         text = reference_seeds(world).read_text()
         for controller in CONTROLLERS:
             kind, seeds_text = (HAND, None) if controller == "hand" else (AIS, text)
             for engine in engines:
-                for s in seeds:
+                for s in world_seeds:
                     found.append(Unit(f"engines/{world}/{controller}/{engine}/e{s}",
                                       episode_spec(world, kind, s, seeds=seeds_text, engine=engine),
                                       cost=10.0 if engine == "dynamic" else 1.0))
@@ -227,12 +229,12 @@ def holm(ps: list[float]) -> list[float]:
     return adjusted
 
 
-def outcomes(engines: list[str], seeds: range, out: Path, workers: int, worlds=OUTCOME_WORLDS) -> dict:
+def outcomes(engines: list[str], seeds: dict[str, range], out: Path, workers: int) -> dict:
     from experiments.report import csv_text, markdown_table
     from experiments.runner import Store, run_units
     from seeds.files import write_atomic
 
-    units = outcome_units(engines, seeds, worlds)
+    units = outcome_units(engines, seeds)
     store = Store(out)
 
     def progress(unit, result, done, total):
@@ -249,7 +251,7 @@ def outcomes(engines: list[str], seeds: range, out: Path, workers: int, worlds=O
     write_atomic(out / "episodes.csv", csv_text(["world", "controller", "engine", "seed", *OUTCOMES, "digest"], episodes))
     rng = np.random.default_rng(0)
     table = []
-    for world in worlds:
+    for world, world_seeds in seeds.items():
         for controller in CONTROLLERS:
             arrays = {}
             for engine in engines:
@@ -260,7 +262,7 @@ def outcomes(engines: list[str], seeds: range, out: Path, workers: int, worlds=O
             base = engines[0]
             for engine in engines[1:]:
                 a, b = arrays[base], arrays[engine]
-                same = int(sum(all(a[o][i] == b[o][i] for o in OUTCOMES) for i in range(len(seeds))))
+                same = int(sum(all(a[o][i] == b[o][i] for o in OUTCOMES) for i in range(len(world_seeds))))
                 for row in tests(a, b, rng):
                     table.append({"world": world, "controller": controller, "a": base, "b": engine,
                                   "mean_a": float(a[row["outcome"]].mean()), "mean_b": float(b[row["outcome"]].mean()),
@@ -280,7 +282,7 @@ def outcomes(engines: list[str], seeds: range, out: Path, workers: int, worlds=O
     write_atomic(out / "tests.md", markdown_table(["world", "controller", "engines", "outcome", "test", "means",
                                                    "difference [99 % CI]", "p", "p (Holm)", "identical episodes"], md))
     differs = [r for r in table if r["p"] < ALPHA]
-    return {"engines": engines, "seeds": [seeds.start, seeds.stop - 1], "episodes": len(episodes),
+    return {"engines": engines, "seeds": {w: [r.start, r.stop - 1] for w, r in seeds.items()}, "episodes": len(episodes),
             "tests": len(table), "differ_at_99": len(differs),
             "differing": [{k: r[k] for k in ("world", "controller", "b", "outcome", "test", "p")} for r in differs]}
 
@@ -337,6 +339,18 @@ def _seed_range(text: str) -> range:
     return range(int(first), int(last or first) + 1)
 
 
+def _world_seeds(text: str, worlds: list[str]) -> dict[str, range]:
+    """FIRST-LAST for every world, then any WORLD=FIRST-LAST for one of them."""
+    common, *own = text.split(",")
+    found = {w: _seed_range(common) for w in worlds}
+    for item in own:
+        world, _, span = item.partition("=")
+        if world not in found:
+            raise SystemExit(f"engines.py: --seeds names {world!r}, not one of --worlds ({', '.join(worlds)})")
+        found[world] = _seed_range(span)
+    return found
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="what", required=True)
@@ -346,7 +360,7 @@ def main() -> None:
     q.add_argument("--seed", type=int, default=0)
     o = sub.add_parser("outcomes")
     o.add_argument("--engines", required=True)
-    o.add_argument("--seeds", required=True, help="FIRST-LAST episode seeds")
+    o.add_argument("--seeds", required=True, help="FIRST-LAST episode seeds, then any WORLD=FIRST-LAST")
     o.add_argument("--out", type=Path, required=True)
     o.add_argument("--workers", type=int, default=1)
     o.add_argument("--worlds", default=",".join(OUTCOME_WORLDS), help="a subset of the worlds (a partial store)")
@@ -361,8 +375,8 @@ def main() -> None:
     elif args.what == "rooms":
         print(json.dumps(rooms(args.engines.split(","), _seed_range(args.seeds), args.world, args.controller), indent=1))
     else:
-        print(json.dumps(outcomes(args.engines.split(","), _seed_range(args.seeds), args.out, args.workers,
-                                  tuple(args.worlds.split(","))), indent=1))
+        seeds = _world_seeds(args.seeds, args.worlds.split(","))
+        print(json.dumps(outcomes(args.engines.split(","), seeds, args.out, args.workers), indent=1))
 
 
 if __name__ == "__main__":

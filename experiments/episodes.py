@@ -13,7 +13,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from ais_runtime.controllers import AIS, HAND  # the controller names of an episode spec
+from ais_runtime.controllers import HAND  # the hand-designed controller's name in an episode spec
 from seeds.metrics import quality
 from sim.engines import DEFAULT_ENGINE, LEGACY_ENGINE, check_engine
 

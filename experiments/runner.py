@@ -130,9 +130,6 @@ class Store:
         units made by an earlier seedtool."""
         return dict(Counter((doc["key"].split("/")[0], str(doc.get("tool_version", "?"))) for doc in self._docs()))
 
-    def write_config(self, name: str, config: dict) -> None:
-        write_atomic(self.out / f"{name}.json", json.dumps(config, indent=2) + "\n")
-
 
 # --- executors -------------------------------------------------------------------------------------
 
