@@ -127,7 +127,8 @@ def identical(n: int, why: str) -> Result:
     return Result(IDENTICAL, n, 0.0, (0.0, 0.0), note=why)
 
 
-def _z(level: float) -> float:
+def z_score(level: float) -> float:
+    """The two-sided normal quantile of a confidence level (0.99 -> 2.576)."""
     return float(stats.norm.ppf(0.5 + level / 2.0))
 
 
@@ -138,7 +139,7 @@ def wilson(k: int, n: int, level: float = 1.0 - ALPHA) -> Interval:
     """Wilson's score interval for a proportion k/n (Wilson 1927; Newcombe 1998, method 3)."""
     if n < 1:
         return (0.0, 1.0)
-    z = _z(level)
+    z = z_score(level)
     centre = (k + z * z / 2) / (n + z * z)
     half = z * math.sqrt(k * (n - k) / n + z * z / 4) / (n + z * z)
     return (max(0.0, centre - half), min(1.0, centre + half))
@@ -213,7 +214,7 @@ def shift(a: Sequence[float], b: Sequence[float], level: float = 1.0 - ALPHA) ->
     x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     diffs = np.sort(np.subtract.outer(x, y).ravel())
     mn = x.size * y.size
-    c = math.floor(mn / 2 - _z(level) * math.sqrt(mn * (x.size + y.size + 1) / 12)) + 1
+    c = math.floor(mn / 2 - z_score(level) * math.sqrt(mn * (x.size + y.size + 1) / 12)) + 1
     return float(np.median(diffs)), _cut(diffs, c)
 
 
@@ -382,7 +383,7 @@ def mcnemar_pairs(difference: float, discordance: float, alpha: float = ALPHA, p
     (two-sided alpha, the given power): Connor's (1987, Biometrics 43:207) normal approximation,
     n = (z_{alpha/2} sqrt(psi) + z_power sqrt(psi - delta^2))^2 / delta^2. `mcnemar_power` checks it."""
     _mcnemar_cells(difference, discordance)
-    za, zb = _z(1 - alpha), float(stats.norm.ppf(power))
+    za, zb = z_score(1 - alpha), float(stats.norm.ppf(power))
     d2 = difference * difference
     return math.ceil((za * math.sqrt(discordance) + zb * math.sqrt(discordance - d2)) ** 2 / d2)
 
@@ -392,7 +393,7 @@ def two_proportions_power(n: int, p1: float, p2: float, alpha: float = ALPHA) ->
     independent episodes an arm (normal approximation; Fleiss, Levin & Paik 2003, section 4.2)."""
     pbar = (p1 + p2) / 2
     spread = math.sqrt(p1 * (1 - p1) + p2 * (1 - p2))
-    return float(stats.norm.cdf((abs(p1 - p2) * math.sqrt(n) - _z(1 - alpha) * math.sqrt(2 * pbar * (1 - pbar))) / spread))
+    return float(stats.norm.cdf((abs(p1 - p2) * math.sqrt(n) - z_score(1 - alpha) * math.sqrt(2 * pbar * (1 - pbar))) / spread))
 
 
 def two_proportions_n(p1: float, p2: float, alpha: float = ALPHA, power: float = POWER, continuity: bool = True) -> int:
@@ -401,7 +402,7 @@ def two_proportions_n(p1: float, p2: float, alpha: float = ALPHA, power: float =
     for Fisher's exact test, which `fisher` runs)."""
     pbar = (p1 + p2) / 2
     d = abs(p1 - p2)
-    za, zb = _z(1 - alpha), float(stats.norm.ppf(power))
+    za, zb = z_score(1 - alpha), float(stats.norm.ppf(power))
     n = (za * math.sqrt(2 * pbar * (1 - pbar)) + zb * math.sqrt(p1 * (1 - p1) + p2 * (1 - p2))) ** 2 / (d * d)
     if continuity:
         n = n / 4 * (1 + math.sqrt(1 + 4 / (n * d))) ** 2

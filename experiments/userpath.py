@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from statistics import NormalDist
 
 import numpy as np
 
@@ -104,7 +103,7 @@ def write_report(out: Path, ga_results: dict[str, dict], results: dict[str, dict
                   f"{stats.mean([q_all(r) for r in hand]) or 0:.0f}.", ""]
         if diffs:
             d = np.array(diffs)
-            half = NormalDist().inv_cdf(1.0 - stats.ALPHA / 2.0) * d.std(ddof=1) / np.sqrt(len(d))
+            half = stats.z_score(1.0 - stats.ALPHA) * d.std(ddof=1) / np.sqrt(len(d))
             lines += [f"Pooled over the {n_files} files: the network completes {net_all} of {n_files * EPISODES}, the "
                       f"mean of the five robots alone {rob_all:.1f}; per episode, network minus the mean robot: "
                       f"{100 * d.mean():+.1f} points [{100 * (d.mean() - half):+.1f}, {100 * (d.mean() + half):+.1f}] "
