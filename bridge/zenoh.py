@@ -342,13 +342,79 @@ def _obs_dict(obs: Observation, seq: int) -> dict:
             "odometry": odometry}
 
 
+class Guard:
+    """The robot side's motor safety and one-host rule, shared by `RobotServer` and `bridge.ros2.Ros2Server`.
+
+    Every wheel command goes through `drive` (called under `lock`, which the server holds for every robot
+    call); a watchdog thread stops the motors WHEEL_TIMEOUT_S after the last one and ends the holder's
+    lease LEASE_S after its last request (`seen`); `halt` stops them at once. `closed()` says the server
+    is shutting down (nothing is driven then); `fail(err)` is called when the robot itself fails.
+    """
+
+    def __init__(self, robot: Robot, lock: threading.Lock, name: str, *, done: threading.Event,
+                 closed: Callable[[], bool], fail: Callable[[BaseException], None]) -> None:
+        self.robot, self.lock, self.name = robot, lock, name
+        self.holder: str | None = None  # the host that holds the lease now (None: nobody, or it lapsed)
+        self.last_seen = 0.0  # when the holder's last request came
+        self.moving = False
+        self.last_wheels = 0.0
+        self._done, self._closed, self._fail = done, closed, fail
+        self._thread = threading.Thread(target=self._watch, name=f"watchdog-{name}", daemon=True)
+        self._thread.start()
+
+    def drive(self, left: float, right: float) -> None:
+        """Drive the robot (the caller holds the lock) and restart the watchdog's count."""
+        self.robot.drive(float(left), float(right))
+        self.last_wheels = time.monotonic()
+        self.moving = left != 0 or right != 0
+
+    def halt(self, why: str) -> None:
+        """Stop the motors now (takes the lock); a note when they were moving."""
+        with self.lock:
+            if self._closed():
+                return
+            try:
+                self.robot.drive(0.0, 0.0)
+            except Exception as err:
+                self._fail(err)
+                return
+            if self.moving:
+                log.warning("robot %s: motors stopped: %s", self.name, why)
+            self.moving = False
+
+    def seen(self, host: str) -> None:
+        """A request from `host`, who holds the lease (the caller holds the lock)."""
+        self.holder, self.last_seen = host, time.monotonic()
+
+    def expired(self, now: float) -> bool:
+        return self.holder is not None and now - self.last_seen >= LEASE_S
+
+    def release(self, why: str) -> None:
+        """End the holder's lease."""
+        with self.lock:
+            if self.holder is not None:
+                log.info("robot %s: host %s's lease ended: %s", self.name, self.holder, why)
+                self.holder = None
+
+    def join(self, timeout: float) -> None:
+        self._thread.join(timeout=timeout)
+
+    def _watch(self) -> None:
+        while not self._done.wait(_WATCHDOG_POLL_S):
+            now = time.monotonic()
+            if self.moving and now - self.last_wheels >= WHEEL_TIMEOUT_S:
+                self.halt(f"no wheel command for {WHEEL_TIMEOUT_S} s")
+            if self.expired(now):
+                self.release(f"no request from it for {LEASE_S} s")
+
+
 class RobotServer:
     """Serves one robot on zenoh; `close()` leaves the motors stopped.
 
     Messages are handled on zenoh's threads as they arrive, every robot call under one lock (a hand-off
     to a worker thread costs a wake-up per message, a millisecond on a busy 2-core machine); a
     watchdog thread stops the motors WHEEL_TIMEOUT_S after the last wheel command and ends a lease
-    LEASE_S after its holder's last request.
+    LEASE_S after its holder's last request (`Guard`).
 
     pace_s: the least wall time between two steps (0: lock-step, as fast as the host asks; IR_PERIOD_S:
     real time). A real e-puck paces itself. on_new_host: called (under the lock) when a host other than
@@ -370,9 +436,7 @@ class RobotServer:
     ) -> None:
         self.keys = Keys(name)
         self._on_new_host = on_new_host
-        self._holder: str | None = None  # the host that holds the lease now (None: nobody, or it lapsed)
         self._lease: tuple[str, str] | None = None  # (host, token) of the last lease handed out
-        self._last_seen = 0.0  # when the holder's last request came
         self.robot = robot
         self.pace_s = pace_s
         self.config = make_config(config, role="serve", listen=listen, connect=connect)
@@ -384,8 +448,6 @@ class RobotServer:
         self._lock = threading.Lock()  # held for every call into the robot
         self._closed = False
         self._seq = 0
-        self._moving = False
-        self._last_wheels = 0.0
         self._last_step: tuple[tuple, bytes] | None = None  # ((host, seq), reply): a retried step is not re-run
         self._tick_lock = threading.Lock()
         self._next_tick = 0.0
@@ -396,8 +458,7 @@ class RobotServer:
         except BaseException:
             self.session.close()
             raise
-        self._watchdog = threading.Thread(target=self._watch, name=f"zenoh-watchdog-{name}", daemon=True)
-        self._watchdog.start()
+        self.guard = Guard(robot, self._lock, name, done=self.done, closed=lambda: self._closed, fail=self._fail)
         self._token = self.session.liveliness().declare_token(self.keys["alive"])  # last: the robot is ready
 
     def _declare(self) -> None:
@@ -423,7 +484,7 @@ class RobotServer:
     @property
     def holder(self) -> str | None:
         """The host that holds the robot's lease now (None: nobody)."""
-        return self._holder
+        return self.guard.holder
 
     def ready_line(self) -> str:
         """The JSON line `seedtool serve` prints once the robot is on zenoh."""
@@ -446,7 +507,7 @@ class RobotServer:
             if not self._closed:
                 try:
                     self._check_lease(host, msg.get("lease"))
-                    self._drive(left, right)
+                    self.guard.drive(left, right)
                 except Refused as err:
                     self._throttle.warn("wheels refused", f"robot {self.keys.name}: ignored a wheel command: {err}")
                 except Exception as err:
@@ -455,14 +516,11 @@ class RobotServer:
     def _on_host(self, sample: zenoh.Sample) -> None:
         """The holder's token gone: motors stopped and the lease ended at once (others' tokens change nothing)."""
         host = str(sample.key_expr).rsplit("/", 1)[-1]
-        if sample.kind == zenoh.SampleKind.DELETE and host == self._holder:
-            self._halt(f"host {host} left")
-            self._release(f"host {host} left")
+        if sample.kind == zenoh.SampleKind.DELETE and host == self.guard.holder:
+            self.guard.halt(f"host {host} left")
+            self.guard.release(f"host {host} left")
 
     # --- the lease: one host at a time ---
-
-    def _expired(self, now: float) -> bool:
-        return self._holder is not None and now - self._last_seen >= LEASE_S
 
     def _on_lease(self, query: zenoh.Query) -> bytes:
         """Give the lease to the host that asks, unless another holds it: the holder again (the same
@@ -470,8 +528,8 @@ class RobotServer:
         host = _host(_request(query.payload.to_bytes() if query.payload is not None else None))
         with self._lock:
             now = time.monotonic()
-            if self._holder not in (None, host) and not self._expired(now):
-                raise Refused(f"robot {self.keys.name} is driven by host {self._holder} (one host at a time)")
+            if self.guard.holder not in (None, host) and not self.guard.expired(now):
+                raise Refused(f"robot {self.keys.name} is driven by host {self.guard.holder} (one host at a time)")
             if self._lease is None or self._lease[0] != host:
                 if self._on_new_host is not None:
                     try:
@@ -479,11 +537,11 @@ class RobotServer:
                     except Exception as err:
                         self._fail(err)
                         raise
-                self._moving = False
+                self.guard.moving = False
                 self._last_step = None
                 self._lease = (host, secrets.token_hex(LEASE_BYTES))
                 log.info("robot %s: driven by host %s", self.keys.name, host)
-            self._holder, self._last_seen = host, now
+            self.guard.seen(host)
             return pack({"lease": self._lease[1], "host": host, "stamp": time.time_ns(),
                          "status": _status_dict(self.robot.status()), **self._poses()})
 
@@ -494,43 +552,11 @@ class RobotServer:
             if self._lease is not None and self._lease[0] != host and lease is not None:
                 raise Refused(f"robot {self.keys.name}: the lease of host {host} ended and host {self._lease[0]} "
                               "took the robot since")
-            if self._holder is not None and self._holder != host and not self._expired(time.monotonic()):
-                raise Refused(f"robot {self.keys.name} is driven by host {self._holder} (one host at a time)")
+            holder = self.guard.holder
+            if holder is not None and holder != host and not self.guard.expired(time.monotonic()):
+                raise Refused(f"robot {self.keys.name} is driven by host {holder} (one host at a time)")
             raise Refused(f"robot {self.keys.name}: host {host} holds no lease (ask {self.keys['lease']} first)")
-        self._holder, self._last_seen = host, time.monotonic()
-
-    def _watch(self) -> None:
-        while not self.done.wait(_WATCHDOG_POLL_S):
-            now = time.monotonic()
-            if self._moving and now - self._last_wheels >= WHEEL_TIMEOUT_S:
-                self._halt(f"no wheel command for {WHEEL_TIMEOUT_S} s")
-            if self._expired(now):
-                self._release(f"no request from it for {LEASE_S} s")
-
-    def _drive(self, left: float, right: float) -> None:
-        self.robot.drive(float(left), float(right))
-        self._last_wheels = time.monotonic()
-        self._moving = left != 0 or right != 0
-
-    def _halt(self, why: str) -> None:
-        with self._lock:
-            if self._closed:
-                return
-            try:
-                self.robot.drive(0.0, 0.0)
-            except Exception as err:
-                self._fail(err)
-                return
-            if self._moving:
-                log.warning("robot %s: motors stopped: %s", self.keys.name, why)
-            self._moving = False
-
-    def _release(self, why: str) -> None:
-        """End the holder's lease (its token stays good until another host takes the robot)."""
-        with self._lock:
-            if self._holder is not None:
-                log.info("robot %s: host %s's lease ended: %s", self.keys.name, self._holder, why)
-                self._holder = None
+        self.guard.seen(host)
 
     def _fail(self, err: BaseException) -> None:
         if self.error is None:
@@ -588,7 +614,7 @@ class RobotServer:
     def _on_info(self, query: zenoh.Query) -> bytes:
         with self._lock:
             return pack({**self.info, "stamp": time.time_ns(), "status": _status_dict(self.robot.status()),
-                         "holder": self._holder, **self._poses()})
+                         "holder": self.guard.holder, **self._poses()})
 
     def _poses(self) -> dict:
         """{pose, dummies}: a served sim's pose and its dummy robots' (nil and [] for other robots)."""
@@ -607,7 +633,7 @@ class RobotServer:
             if self._last_step is not None and request[1] is not None and self._last_step[0] == request:
                 return self._last_step[1]
             if wheels is not None:
-                self._drive(*wheels)  # the robot clamps them to its range (sim.robot.SimRobot, sercom)
+                self.guard.drive(*wheels)  # the robot clamps them to its range (sim.robot.SimRobot, sercom)
             self.robot.step()
             obs = self._read()
             status = _status_dict(self.robot.status())
@@ -646,7 +672,7 @@ class RobotServer:
             if locked:
                 self._lock.release()
         self.done.set()
-        self._watchdog.join(timeout=LINK_GRACE_S)
+        self.guard.join(timeout=LINK_GRACE_S)
         self.session.close()
 
     def __enter__(self) -> RobotServer:

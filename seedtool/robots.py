@@ -1,4 +1,5 @@
-"""`--robot` specs: sim:WORLD, serial:PORT, wifi:HOST[:PORT], pipuck[:BUS][,OPTIONS], zenoh:NAME -> a Robot."""
+"""`--robot` specs: sim:WORLD, serial:PORT, wifi:HOST[:PORT], pipuck[:BUS][,OPTIONS], zenoh:NAME,
+ros2:[NAMESPACE][,OPTIONS] -> a Robot."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from sim.engines import DEFAULT_ENGINE, ENGINE_VARIABLE, ENGINES, default_engine
 
 ROBOT_HELP = ("sim:WORLD (name or .toml file), serial:PORT (device, socket://host:port, rfc2217://...), "
               "wifi:HOST[:PORT] (an e-puck2 on WiFi), pipuck[:BUS][,camera=DEV|none][,fov=DEG] (from the Pi-puck), "
-              "or zenoh:NAME")
+              "zenoh:NAME, or ros2:[NAMESPACE][,distro=jazzy|humble][,domain=N] (an epuck_ros2 robot over rmw_zenoh)")
 # --engine, on every command that simulates
 ENGINE = typer.Option(None, "--engine", help=f"Simulation engine: {', '.join(ENGINES)} (default: ${ENGINE_VARIABLE}, "
                       f"else {DEFAULT_ENGINE}; docs/sim.md).")
@@ -35,6 +36,12 @@ def open_robot(spec: str, *, seed: int = 0, gui: bool = False, zenoh_config: str
         from bridge.pipuck import PiPuckEpuck, parse_spec
 
         return PiPuckEpuck(**parse_spec(spec.removeprefix("pipuck")))
+    if spec == "ros2" or spec.startswith("ros2:"):  # the namespace is optional too
+        if engine is not None:
+            raise UserError(f"--engine {engine}: only a sim robot has a simulation engine, not --robot {spec}")
+        from bridge.ros2 import Ros2Robot, parse_spec
+
+        return Ros2Robot(**parse_spec(spec.removeprefix("ros2").removeprefix(":")), config=zenoh_config)
     kind, _, target = spec.partition(":")
     if not target:
         raise UserError(f"--robot {spec!r}: expected {ROBOT_HELP}")

@@ -33,18 +33,18 @@ def _pace(clock: str) -> float:
     return Clock.parse(clock).interval_s or 0.0
 
 
-def _serve(robot_spec: str, name: str, zenoh_config: Path | None, listen: list[str] | None,
-           connect: list[str] | None, clock: str, seed: int, gui: bool, *, calibration: Path | None = None,
-           perturbation=None, engine: str | None = None) -> None:
-    from bridge.zenoh import Keys, serve
+def _open_served(robot_spec: str, clock: str, seed: int, gui: bool, *, calibration: Path | None, perturbation=None,
+                 engine: str | None = None):
+    """The robot `serve` puts on the network, checked and opened, its calibration applied: (robot, kind,
+    pace_s, its engine or None). Logging goes to stderr from here on."""
     from seedtool.calibrate import calibrated, load_for
     from seedtool.robots import open_robot
 
-    Keys(name)  # check the name before opening the robot
     pace = _pace(clock)
     kind = robot_spec.partition(":")[0].partition(",")[0]
-    if kind == "zenoh":
-        raise UserError(f"--robot {robot_spec}: already on zenoh; serve a sim, serial, wifi or pipuck robot")
+    if kind in ("zenoh", "ros2"):
+        where = "zenoh" if kind == "zenoh" else "ROS 2"
+        raise UserError(f"--robot {robot_spec}: already on {where}; serve a sim, serial, wifi or pipuck robot")
     if kind != "sim" and pace > 0:
         raise UserError(f"--clock {clock}: only a sim robot is paced; a {kind} robot keeps its own time")
     if not 0 <= seed <= MAX_SEED:
@@ -52,20 +52,30 @@ def _serve(robot_spec: str, name: str, zenoh_config: Path | None, listen: list[s
     ir_map = load_for(robot_spec, calibration)
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="seedtool serve: %(message)s")
     opened = open_robot(robot_spec, seed=seed, gui=gui, perturbation=perturbation, engine=engine)
-    simulated_by = getattr(opened, "engine", None)  # the simulation engine of a sim robot
-    robot = calibrated(opened, ir_map)
+    return calibrated(opened, ir_map), kind, pace, getattr(opened, "engine", None)
 
-    def ready(server) -> None:
-        try:
-            print(json.dumps({**json.loads(server.ready_line()), "robot": robot_spec, "clock": clock}), flush=True)
-        except OSError as err:  # stdout on a full disk: serve() stops the motors on the way out
-            raise WriteFailed.of("stdout", err) from None
 
+def _ready(server, **fields) -> None:
+    """Print the served robot's first line (JSON) on stdout."""
+    try:
+        print(json.dumps({**json.loads(server.ready_line()), **fields}), flush=True)
+    except OSError as err:  # stdout on a full disk: serving stops the motors on the way out
+        raise WriteFailed.of("stdout", err) from None
+
+
+def _serve(robot_spec: str, name: str, zenoh_config: Path | None, listen: list[str] | None,
+           connect: list[str] | None, clock: str, seed: int, gui: bool, *, calibration: Path | None = None,
+           perturbation=None, engine: str | None = None) -> None:
+    from bridge.zenoh import Keys, serve
+
+    Keys(name)  # check the name before opening the robot
+    robot, kind, pace, simulated_by = _open_served(robot_spec, clock, seed, gui, calibration=calibration,
+                                                   perturbation=perturbation, engine=engine)
     reset = getattr(robot, "reset", None)  # a sim: every new host gets a fresh, reproducible episode
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))  # unwinds through serve()'s motor stop
     serve(robot, name, zenoh_config, listen=listen, connect=connect, pace_s=pace,
           info={"robot": robot_spec, "kind": kind, "clock": clock, "seed": seed,
-                "engine": simulated_by}, ready=ready,
+                "engine": simulated_by}, ready=lambda server: _ready(server, robot=robot_spec, clock=clock),
           on_new_host=None if reset is None else lambda: reset(seed))
 
 
@@ -75,15 +85,31 @@ def serve(
     zenoh_config: Path = typer.Option(None, "--zenoh-config", help=_CONFIG_HELP),
     listen: list[str] = typer.Option(None, "--listen", help=f"Listen on {_ENDPOINT_HELP}."),
     connect: list[str] = typer.Option(None, "--connect", help=f"Connect to {_ENDPOINT_HELP}."),
-    clock: str = typer.Option("lockstep", "--clock", help=_CLOCK_HELP),
+    clock: str = typer.Option(None, "--clock", help=_CLOCK_HELP + " Default: lockstep; realtime with --ros2."),
     seed: int = typer.Option(0, "--seed", help="Seed of a sim robot's noise."),
     gui: bool = typer.Option(False, "--gui", help="Show a sim robot's simulation."),
     calibration: Path = typer.Option(None, "--calibration", help=CALIBRATION_HELP),
     engine: str = ENGINE,
+    ros2: str = typer.Option(None, "--ros2", help="Serve it to ROS 2 instead, with epuck_ros2's topics under this "
+                             "namespace ('' for none) over rmw_zenoh (docs/ros2.md); --name is then unused."),
+    ros_distro: str = typer.Option(None, "--ros-distro", help="--ros2: jazzy or humble (default: $ROS_DISTRO, "
+                                   "else jazzy)."),
+    domain_id: int = typer.Option(None, "--domain-id", help="--ros2: the ROS domain id (default: $ROS_DOMAIN_ID, "
+                                  "else 0)."),
+    camera_width: int = typer.Option(640, "--camera-width", help="--ros2: image_raw's width, as "
+                                     "epuck_ros2_camera's width parameter (640, 320, 256, 128 or 64)."),
 ) -> None:
-    """Put a robot on zenoh. The first line of stdout is JSON (name, key, endpoints) once it is there;
+    """Put a robot on zenoh (or, with --ros2, on ROS 2). The first line of stdout is JSON once it is there;
     it stops the motors after 500 ms without a wheel command, when its host leaves, and on exit."""
-    _serve(robot, name, zenoh_config, listen, connect, clock, seed, gui, calibration=calibration, engine=engine)
+    if ros2 is not None:
+        from seedtool.ros2_cmd import serve_ros2
+
+        serve_ros2(robot, ros2, zenoh_config, listen, connect, clock or "realtime", seed, gui,
+                   calibration=calibration, engine=engine, distro=ros_distro, domain=domain_id,
+                   camera_width=camera_width)
+        return
+    _serve(robot, name, zenoh_config, listen, connect, clock or "lockstep", seed, gui, calibration=calibration,
+           engine=engine)
 
 
 def mock_zenoh(
