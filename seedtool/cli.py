@@ -35,14 +35,15 @@ def _root(
 
 
 def _register() -> None:
-    from seedtool import (bench, calibrate, evolve, experiment, mock_cmd, replay, run, serial_cmd, validate, world,
-                          zenoh_cmd)
+    from seedtool import (bench, calibrate, evolve, experiment, export_bag, mock_cmd, replay, run, serial_cmd, validate,
+                          world, zenoh_cmd)
 
     app.command("validate")(validate.validate)
     app.command("evolve")(evolve.evolve)
     app.command("export")(evolve.export)
     app.command("run")(run.run)
     app.command("replay")(replay.replay)
+    app.command("export-bag")(export_bag.export_bag)
     app.add_typer(bench.app, name="bench")
     app.command("world")(world.world)
     app.command("serve")(zenoh_cmd.serve)
