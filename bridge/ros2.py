@@ -109,6 +109,7 @@ HOST_NODE = "seedtool"
 FRAME_SLACK_S = 0.1  # a camera frame this much older than the reading still counts (10 fps: one frame)
 _ADVANCE_S = IR_PERIOD_S - DRIVER_PERIOD_S / 2  # a step waits for a reading at least this much newer
 _POLL_S = 0.05
+ODOM_GAP = 8  # odom messages that may arrive past a missing one before it is given up for lost
 
 TOPICS = {  # topic (relative to the namespace unless absolute) -> message type, as epuck_ros2 has them
     **{f"ps{k}": "sensor_msgs/msg/Range" for k in range(N_IR)},
@@ -411,8 +412,9 @@ class Node:
                                                       publisher_detection=True)
             except zenoh.ZError as err:  # e.g. a config without timestamping
                 raise UserError(f"cannot publish {self.fq(topic)} transient-local: {_zenoh_error(err)}") from None
-        else:
-            zpub = self.session.declare_publisher(key, express=True)
+        else:  # our choice: block rather than drop (rmw_zenoh drops on congestion but for KEEP_ALL), so that no
+            # reading's odom and no wheel command is lost on a busy machine
+            zpub = self.session.declare_publisher(key, express=True, congestion_control=zenoh.CongestionControl.BLOCK)
         self._decl += [zpub, self.session.liveliness().declare_token(token)]
         return _Publisher(key, token, gid(token), TOPICS[topic], zpub)
 
@@ -429,8 +431,9 @@ class Node:
                        self.session.liveliness().declare_token(token)]
         return token
 
-    def read(self, topic: str, sample: zenoh.Sample) -> tuple[Any, bytes]:
-        """(message, publisher GID) of a sample on `topic`; BadPayload for a wrong type, hash, attachment or CDR."""
+    def read(self, topic: str, sample: zenoh.Sample) -> tuple[Any, bytes, int]:
+        """(message, publisher GID, sequence number) of a sample on `topic`; BadPayload for a wrong type, hash,
+        attachment or CDR."""
         msgtype = TOPICS[topic]
         *_, dds, type_hash = str(sample.key_expr).split("/")
         if dds != self.types.dds(msgtype):
@@ -439,8 +442,8 @@ class Node:
             raise BadPayload(f"{self.fq(topic)} carries {dds} with type hash {type_hash}, but {self.distro.name}'s "
                              f"is {self.types.hash(msgtype)}: is the other side on another ROS 2 distribution "
                              "(--ros-distro)?")
-        _, _, source = parse_attachment(None if sample.attachment is None else sample.attachment.to_bytes())
-        return self.types.decode(msgtype, sample.payload.to_bytes()), source
+        seq, _, source = parse_attachment(None if sample.attachment is None else sample.attachment.to_bytes())
+        return self.types.decode(msgtype, sample.payload.to_bytes()), source, seq
 
     def undeclare(self) -> None:
         for d in reversed(self._decl):
@@ -600,7 +603,7 @@ class Ros2Server:
                                     f"publisher ({who}); another host drives it (one host at a time)")
                 return
             try:
-                msg, _ = self.node.read("cmd_vel", sample)
+                msg, _, _ = self.node.read("cmd_vel", sample)
             except BadPayload as err:
                 self._throttle.warn("bad cmd_vel", f"robot /{self.namespace}: motors stopped: a cmd_vel that is "
                                     f"not what it should be ({err})")
@@ -809,6 +812,8 @@ class Ros2Robot:
         self._sources: dict[str, bytes] = {}  # topic -> the GID of its one publisher
         self._problem: BaseException | None = None
         self._odom: tuple[int, float, float] | None = None  # (stamp, left, right) cumulative
+        self._odom_in: dict[int, tuple[int, Any]] = {}  # sequence number -> (stamp, odom) not yet taken
+        self._odom_next: int | None = None
         self._closed = False
         self._obs: Observation | None = None
         self._reading: _Reading | None = None
@@ -875,7 +880,7 @@ class Ros2Robot:
 
     def _on_sample(self, topic: str, sample: zenoh.Sample) -> None:
         try:
-            msg, source = self.node.read(topic, sample)
+            msg, source, seq = self.node.read(topic, sample)
         except BadPayload as err:
             if "type hash" in str(err) or "carries" in str(err):
                 self._refuse(LinkRefused(f"robot {self.name}: {err}"))
@@ -901,21 +906,41 @@ class Ros2Robot:
         else:
             stamp = _ns(msg.header.stamp)
         with self._cond:
-            parts = self._pending.setdefault(stamp, {})
             if topic == "odom":
-                parts["odom"] = self._odometry(stamp, msg)
-            elif topic == STATUS_TOPIC:
+                self._odom_in[seq] = (stamp, msg)
+                self._integrate()
+                return
+            parts = self._pending.setdefault(stamp, {})
+            if topic == STATUS_TOPIC:
                 parts["status"] = _status_of(msg)
             elif topic == POSE_TOPIC:
                 parts["poses"] = tuple((p.position.x, p.position.y, _yaw(p.orientation)) for p in msg.poses)
             else:
                 parts[topic] = int(range_to_ir(float(msg.range)))
-            if all(t in parts for t in self._parts()):
-                self._latest = _Reading(stamp, tuple(parts[f"ps{k}"] for k in range(N_IR)), parts["odom"],
-                                        parts.get("status"), parts.get("poses"))
-                for s in [s for s in self._pending if s <= stamp]:
-                    del self._pending[s]
-                self._cond.notify_all()
+            self._complete(stamp)
+
+    def _complete(self, stamp: int) -> None:
+        """The reading of `stamp` is the latest once every part of it is in (under the lock)."""
+        parts = self._pending.get(stamp, {})
+        if all(t in parts for t in self._parts()):
+            self._latest = _Reading(stamp, tuple(parts[f"ps{k}"] for k in range(N_IR)), parts["odom"],
+                                    parts.get("status"), parts.get("poses"))
+            for old in [old for old in self._pending if old <= stamp]:
+                del self._pending[old]
+            self._cond.notify_all()
+
+    def _integrate(self) -> None:
+        """Take odom messages in their sequence numbers' order (zenoh may hand two on different threads, or
+        over the router and a direct link at once); one missing for ODOM_GAP messages is given up."""
+        if self._odom_next is None or self._odom_next not in self._odom_in and len(self._odom_in) > ODOM_GAP:
+            self._odom_next = min(self._odom_in)
+        for old in [seq for seq in self._odom_in if seq < self._odom_next]:
+            del self._odom_in[old]  # a duplicate
+        while self._odom_next in self._odom_in:
+            stamp, msg = self._odom_in.pop(self._odom_next)
+            self._odom_next += 1
+            self._pending.setdefault(stamp, {})["odom"] = self._odometry(stamp, msg)
+            self._complete(stamp)
 
     def _parts(self) -> tuple[str, ...]:
         return (*(f"ps{k}" for k in range(N_IR)), "odom", *(("status", "poses") if self.sim else ()))
