@@ -109,6 +109,9 @@ HOST_NODE = "seedtool"
 FRAME_SLACK_S = 0.1  # a camera frame this much older than the reading still counts (10 fps: one frame)
 _ADVANCE_S = IR_PERIOD_S - DRIVER_PERIOD_S / 2  # a step waits for a reading at least this much newer
 _POLL_S = 0.05
+ANSWER_WAIT_S = WHEEL_TIMEOUT_S  # our choice: how long a paced sim waits past its tick for the command that
+# answers its last reading (Webots' synchronous mode, bounded by the watchdog): a host that answers every reading
+# drives it lock-step whatever the machine's load; one silent for LEASE_S loses the lease and the sim runs on
 ODOM_GAP = 8  # odom messages that may arrive past a missing one before it is given up for lost
 
 TOPICS = {  # topic (relative to the namespace unless absolute) -> message type, as epuck_ros2 has them
@@ -503,7 +506,9 @@ class Ros2Server:
     the last one, starts running with that host's next command (its first decision, however long the host
     took to make it), and pauses when the host leaves or the supervisor says done.
 
-    pace_s: the least wall time between two steps (a sim's clock; 0 for a robot that keeps its own).
+    pace_s: the least wall time between two steps (a sim's clock; 0 for a robot that keeps its own). While a
+    host holds a paced sim, each step also waits, ANSWER_WAIT_S at most, for the host's command that answers
+    the last reading, as Webots waits for its controllers: the host drives it lock-step, as in process.
     """
 
     def __init__(self, robot: Robot, namespace: str, config=None, *, distro: Distro | None = None, domain: int = 0,
@@ -524,6 +529,9 @@ class Ros2Server:
         self._running = not self.sim  # a real robot is stepped always; a sim while a host holds it
         self._last_holder: str | None = None
         self._armed = False  # a sim reset for a new host, waiting for its next command to start
+        self._fresh: dict | None = None  # a reset sim's first reading, for the stepping thread to publish
+        self._wake = threading.Event()
+        self._answered = threading.Event()  # the holder's command came since the last reading went out
         self._cmd_publishers: dict[bytes, str] = {}  # GID -> token of each cmd_vel publisher
         self._throttle = _Throttle()
         self._odom = _OdomOut()
@@ -621,6 +629,7 @@ class Ros2Server:
                     return
                 left, right = twist_to_steps(float(msg.linear.x), float(msg.angular.z))
                 self.guard.drive(steps_to_units(left), steps_to_units(right))  # the robot clamps its own range
+                self._answered.set()
             except Exception as err:
                 self._fail(err)
 
@@ -631,40 +640,61 @@ class Ros2Server:
         self.guard.moving = False
         if self.sim:
             self._reset()
-            self._odom = _OdomOut()
-            self._publish(self.robot.read())
+            self._fresh = self._snapshot(reset=True)  # the stepping thread publishes it
             self._running, self._armed = False, True
+            self._wake.set()
 
-    # --- the stepping thread ---
+    # --- the stepping thread: the robot under the lock, the network outside it ---
     def _run(self) -> None:
+        """Step and publish. Nothing is published under the lock: zenoh's threads take it to hand over a
+        command, and one held while a put waits for the network could stall the link that brings them."""
         next_tick = time.monotonic()
         try:
             while not self.done.is_set():
+                with self._lock:
+                    fresh, self._fresh = self._fresh, None
+                if fresh is not None:
+                    self._publish(fresh)
                 if not self._running:  # a sim waits for a host, then a whole period after its start
-                    self.done.wait(_POLL_S)
+                    self._wake.wait(_POLL_S)
+                    self._wake.clear()
                     next_tick = time.monotonic() + self.pace_s
                     continue
                 if self.pace_s > 0:
                     now = time.monotonic()
                     if next_tick > now and self.done.wait(next_tick - now):
                         break
-                    next_tick = max(next_tick, now) + self.pace_s
+                    if self.guard.holder is not None:  # the host's answer to the last reading is waited for
+                        self._answered.wait(ANSWER_WAIT_S)
+                    next_tick = max(next_tick, time.monotonic()) + self.pace_s
                 with self._lock:
-                    if self._closed or not self._running:
+                    if self._closed or not self._running or self._fresh is not None:
                         continue
                     self.robot.step()
-                    self._publish(self.robot.read())
-                    status = self.robot.status()
+                    reading = self._snapshot()
+                    status = reading["status"]
                     if status is not None and status.done:
                         self.robot.drive(0.0, 0.0)
                         self.guard.moving = False
                         self._running = False  # the episode is over; the next host starts another
+                    self._answered.clear()
+                self._publish(reading)
         except BaseException as err:
             self._fail(err)
 
-    def _publish(self, obs: Observation) -> None:
+    def _snapshot(self, reset: bool = False) -> dict:
+        """What one reading publishes, taken from the robot (under the lock)."""
+        camera = bool(self.graph.find(SUBSCRIPTION, self._image_fq))  # as epuck_ros2_camera: while someone listens
+        return {"obs": self.robot.read(), "status": self.robot.status(), "reset": reset,
+                "poses": tuple(getattr(self.robot, "poses", None) or ()),
+                "view": np.asarray(self.robot.look(), np.uint8) if camera else None}
+
+    def _publish(self, reading: dict) -> None:
         """One reading on every topic, stamped with the robot's time (a sim's own clock; else the wall's)."""
         n, p = self.node, self._pubs
+        obs = reading["obs"]
+        if reading["reset"]:
+            self._odom = _OdomOut()
         stamp_ns = round(obs.t * 1e9) if self.sim else time.time_ns()
         stamp = _stamp(stamp_ns)
         ranges = ir_to_range(obs.prox)
@@ -691,16 +721,16 @@ class Ros2Server:
                                              "child_frame_id": BASE_FRAME,
                                              "transform": {"translation": {"x": pose[0], "y": pose[1]},
                                                            "rotation": _yaw_quaternion(pose[2])}}]})
-        if self.graph.find(SUBSCRIPTION, self._image_fq):  # as epuck_ros2_camera: only while someone listens
+        if reading["view"] is not None:
             from bridge.mock_link import camera_frame
             from seeds.vision import EPUCK_CAMERA_FOV_RAD
 
             w, h = self.camera
-            frame = camera_frame(np.asarray(self.robot.look(), np.uint8), w, h, EPUCK_CAMERA_FOV_RAD)
+            frame = camera_frame(reading["view"], w, h, EPUCK_CAMERA_FOV_RAD)
             n.put(p["image_raw"], {"header": {"stamp": stamp, "frame_id": CAMERA_FRAME}, "height": h, "width": w,
                                    "encoding": "rgb8", "step": 3 * w, "data": frame.reshape(-1)})
         if self.sim:
-            status = self.robot.status()
+            status = reading["status"]
             world = getattr(getattr(self.robot, "world", None), "name", "")
             values = [] if status is None else [{"key": k, "value": json.dumps(getattr(status, k))}
                                                 for k in STATUS_FIELDS]
@@ -708,7 +738,7 @@ class Ros2Server:
                                     "message": "done" if status is not None and status.done else "running",
                                     "values": [{"key": "stamp", "value": str(stamp_ns)}, {"key": "world", "value": world},
                                                *values]})
-            poses = getattr(self.robot, "poses", None) or ()
+            poses = reading["poses"]
             n.put(p[POSE_TOPIC], {"header": {"stamp": stamp, "frame_id": WORLD_FRAME},
                                   "poses": [{"position": {"x": x, "y": y}, "orientation": _yaw_quaternion(h)}
                                             for x, y, h in poses]})

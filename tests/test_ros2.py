@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import logging
 import socket
+import threading
 import time
 
 import numpy as np
@@ -106,15 +107,6 @@ def served(router):
         yield robot, server, router
 
 
-def wait_until(predicate, timeout: float = WAIT_S) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return predicate()
-
-
 def test_scripted_robots_and_the_host_are_robots():
     assert isinstance(OdoRobot(), Robot) and issubclass(Ros2Robot, Robot)
 
@@ -201,13 +193,20 @@ def test_every_payload_round_trips_through_rosbags_cdr_of_its_distribution(route
     with Ros2Server(robot, "epuck", pace_s=PACE_S, camera_width=64, reset=robot.reset, distro=DISTROS[distro],
                     **peers(router)), session("peer", router) as s:
         got: dict[str, list[bytes]] = {}
-        sub = s.declare_subscriber("0/**", lambda x: got.setdefault(str(x.key_expr), []).append(x.payload.to_bytes()))
+        enough = threading.Event()
+
+        def keep(x) -> None:
+            got.setdefault(str(x.key_expr), []).append(x.payload.to_bytes())
+            if sum(map(len, got.values())) > 30:
+                enough.set()
+
+        sub = s.declare_subscriber("0/**", keep)
         with Ros2Robot("epuck", distro=DISTROS[distro], **peers(router)) as host:
             for _ in range(3):
                 host.drive(200, -100)
                 host.step()
             host.look()
-        assert wait_until(lambda: sum(map(len, got.values())) > 30)
+        assert enough.wait(WAIT_S)
         sub.undeclare()
     seen = set()
     for key, payloads in list(got.items()):
@@ -279,24 +278,22 @@ def _rogue(router: str):
 
 def test_a_second_publisher_on_cmd_vel_is_refused_and_obeyed_by_nobody(served):
     robot, server, router = served
-    with Ros2Robot("epuck", **peers(router)) as host:
+    s, rogue = _rogue(router)  # its session first: opening one can take longer than a lease on a busy machine
+    with s, Ros2Robot("epuck", **peers(router)) as host:
         host.drive(200, 200)
         host.step()
-        s, rogue = _rogue(router)
-        with s:
-            pub = rogue.publisher("cmd_vel")
-            rogue.put(pub, {"linear": {"x": -0.1}})  # the robot side ignores it: the host holds the robot
-            with pytest.raises(LinkRefused, match="another node publishes on /epuck/cmd_vel"):
-                for _ in range(100):
-                    host.drive(200, 200)
-                    host.step()
-            assert robot.wheels[0] > 0
+        pub = rogue.publisher("cmd_vel")
+        rogue.put(pub, {"linear": {"x": -0.1}})  # the robot side ignores it: the host holds the robot
+        with pytest.raises(LinkRefused, match="another node publishes on /epuck/cmd_vel"):
+            for _ in range(100):
+                host.drive(200, 200)
+                host.step()
+        assert robot.wheels[0] > 0
     assert robot.wait_for(lambda r: r.wheels == (0.0, 0.0))  # the host closed: its zero, its token gone
-    with pytest.raises(LinkRefused, match="another node publishes"):  # refused at once while it is there
-        s, rogue = _rogue(router)
-        with s:
-            rogue.publisher("cmd_vel")
-            Ros2Robot("epuck", **peers(router))
+    s, rogue = _rogue(router)
+    with s, pytest.raises(LinkRefused, match="another node publishes"):  # refused at once while it is there
+        rogue.publisher("cmd_vel")
+        Ros2Robot("epuck", **peers(router))
 
 
 @pytest.mark.parametrize("case", ["not CDR", "wrong type hash", "second publisher"])
@@ -382,3 +379,22 @@ def test_the_served_camera_frame_cuts_back_to_the_robots_own_view():
     for width in ros2.CAMERA_WIDTHS:
         frame = camera_frame(view, width, width * 3 // 4, EPUCK_CAMERA_FOV_RAD)
         assert (paper_view(frame, EPUCK_CAMERA_FOV_RAD) == view).all()
+
+
+def test_calibrating_over_ros2_recovers_the_robots_ir_gain_and_offset(router):
+    """`seedtool calibrate --robot ros2:NS`'s measurement: the raw IR comes back from epuck_ros2's Range
+    values and the wheel steps from its odom, so the fit finds the robot's own response as over serial."""
+    from bridge import calibration as cal
+    from sim.robot import SimRobot
+    from test_calibration import GAIN, OFFSET, _perturbed
+
+    sim = SimRobot("wall", seed=0, perturbation=_perturbed(), engine="compiled")
+    try:
+        with Ros2Server(sim, "stand", pace_s=0.02, camera_width=64, reset=lambda: sim.reset(0), **peers(router)), \
+                Ros2Robot("stand", **peers(router)) as host:
+            c = cal.fit(cal.record(host), "ros2:stand")
+    finally:
+        sim.close()
+    assert all(abs(g - GAIN) < 0.03 for g in c.gains), c.gains
+    assert all(abs(o - OFFSET) < 6 for o in c.offsets), c.offsets
+    assert all(n >= 50 for n in c.samples)
