@@ -174,6 +174,7 @@ class Types:
         self.distro = distro
         self.store = get_typestore(getattr(Stores, distro.store))
         self._node = Nodetype
+        self._hashes: dict[str, str] = {}
 
     @staticmethod
     def dds(msgtype: str) -> str:
@@ -182,7 +183,9 @@ class Types:
         return f"{package}::{kind}::dds_::{name}_"
 
     def hash(self, msgtype: str) -> str:
-        return self.store.hash_rihs01(msgtype) if self.distro.hashed else HASH_PLACEHOLDER
+        if msgtype not in self._hashes:  # rosbags hashes the type's whole description each time
+            self._hashes[msgtype] = self.store.hash_rihs01(msgtype) if self.distro.hashed else HASH_PLACEHOLDER
+        return self._hashes[msgtype]
 
     def encode(self, msgtype: str, fields: dict) -> bytes:
         """CDR (with its encapsulation header) of the message `fields` describe; fields left out are zero."""
@@ -403,7 +406,9 @@ class Node:
         return topic_key(self.domain, self.fq(topic), self.types.dds(msgtype), self.types.hash(msgtype))
 
     def publisher(self, topic: str, *, depth: int = DRIVER_DEPTH, durability: int = VOLATILE,
-                  reliability: int = RELIABLE) -> _Publisher:
+                  reliability: int = RELIABLE, express: bool = False) -> _Publisher:
+        """express: sent at once, not batched (a lone command); a reading's messages are batched, which on a
+        busy machine took 0.2 ms for sixteen where sending each at once took 3 ms (measured, zenoh 1.10)."""
         token = self._entity(PUBLISHER, topic, qos_chunk(self.distro, depth=depth, durability=durability,
                                                          reliability=reliability))
         key = self.key(topic)
@@ -417,7 +422,8 @@ class Node:
                 raise UserError(f"cannot publish {self.fq(topic)} transient-local: {_zenoh_error(err)}") from None
         else:  # our choice: block rather than drop (rmw_zenoh drops on congestion but for KEEP_ALL), so that no
             # reading's odom and no wheel command is lost on a busy machine
-            zpub = self.session.declare_publisher(key, express=True, congestion_control=zenoh.CongestionControl.BLOCK)
+            zpub = self.session.declare_publisher(key, express=express,
+                                                  congestion_control=zenoh.CongestionControl.BLOCK)
         self._decl += [zpub, self.session.liveliness().declare_token(token)]
         return _Publisher(key, token, gid(token), TOPICS[topic], zpub)
 
@@ -551,7 +557,7 @@ class Ros2Server:
     def _declare(self) -> None:
         n = self.node
         self._pubs = {topic: n.publisher(topic) for topic in (*(f"ps{k}" for k in range(N_IR)), "scan", "odom")}
-        self._pubs["/tf"] = n.publisher("/tf", depth=100)  # tf2_ros's DynamicBroadcasterQoS
+        self._pubs["/tf"] = n.publisher("/tf", depth=100, express=True)  # tf2_ros's DynamicBroadcasterQoS
         self._pubs["image_raw"] = n.publisher("image_raw")
         if self.sim:
             self._pubs["/clock"] = n.publisher("/clock", depth=1, reliability=BEST_EFFORT)  # rclcpp's ClockQoS
@@ -717,10 +723,6 @@ class Ros2Server:
                               "pose": {"pose": {"position": {"x": pose[0], "y": pose[1]},
                                                 "orientation": _yaw_quaternion(pose[2])}},
                               "twist": {"twist": {"linear": {"x": v}, "angular": {"z": omega}}}})
-            n.put(p["/tf"], {"transforms": [{"header": {"stamp": stamp, "frame_id": ODOM_FRAME},
-                                             "child_frame_id": BASE_FRAME,
-                                             "transform": {"translation": {"x": pose[0], "y": pose[1]},
-                                                           "rotation": _yaw_quaternion(pose[2])}}]})
         if reading["view"] is not None:
             from bridge.mock_link import camera_frame
             from seeds.vision import EPUCK_CAMERA_FOV_RAD
@@ -742,6 +744,11 @@ class Ros2Server:
             n.put(p[POSE_TOPIC], {"header": {"stamp": stamp, "frame_id": WORLD_FRAME},
                                   "poses": [{"position": {"x": x, "y": y}, "orientation": _yaw_quaternion(h)}
                                             for x, y, h in poses]})
+        if obs.odometry is not None:  # last, and sent at once: it flushes the reading's batch
+            n.put(p["/tf"], {"transforms": [{"header": {"stamp": stamp, "frame_id": ODOM_FRAME},
+                                             "child_frame_id": BASE_FRAME,
+                                             "transform": {"translation": {"x": pose[0], "y": pose[1]},
+                                                           "rotation": _yaw_quaternion(pose[2])}}]})
 
     # --- life cycle ---
     def _fail(self, err: BaseException) -> None:
@@ -876,7 +883,7 @@ class Ros2Robot:
         self._camera = bool(self.graph.find(PUBLISHER, self._fq["image_raw"]))
         for topic in (*self._wait, "image_raw"):
             n.subscribe(topic, self._on_sample)
-        self._cmd = n.publisher("cmd_vel", depth=DRIVER_DEPTH)
+        self._cmd = n.publisher("cmd_vel", depth=DRIVER_DEPTH, express=True)
         self._on_token("", {}, True)  # a cmd_vel publisher that was there before this one
         self._check()
         # the first command takes the robot (a served sim starts a fresh episode); resent until a reading comes
