@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import sys
 from datetime import datetime, timezone
 from enum import Enum
@@ -15,16 +14,15 @@ import typer
 from ais_runtime.controllers import AIS, HAND, ROBOT, VARIANTS, reference_seeds
 from seeds import MAX_SEED, __version__
 from seeds.errors import UserError, WriteFailed, describe
-from seeds.files import LineLog, read_bounded, reason, write_atomic
+from seeds.files import read_bounded, reason
 from seeds.metrics import quality
 from seeds.robot import IR_PERIOD_S
 from seedtool.calibrate import CALIBRATION_HELP, calibrated, load_for
-from seedtool.replay import HEADER, LOG, check_video
+from seedtool.replay import check_video
 from seedtool.robots import ENGINE, ROBOT_HELP
+from seedtool.sinks import HEADER, LOG, PLOT, Film, RunLog, Stream, TrajectoryPlot
 
-PLOT = "trajectory.png"
 DEFAULT_SEED_WORLD = "world1"  # whose reference seeds run in a world that has none of its own
-MAX_PLOT_POINTS = 20_000  # our choice: the trajectory plot keeps at most this many points (a World 1 run has ~3500)
 
 
 class ControllerKind(str, Enum):
@@ -119,41 +117,6 @@ def _unmake(folder: Path, created: Path | None) -> None:
             return
 
 
-def _json_line(record: dict, step: int) -> str:
-    """One strict JSON line: a non-finite number (a diverged network) ends the run with its place named."""
-    try:
-        return json.dumps(record, allow_nan=False) + "\n"
-    except ValueError:
-        bad = next((k for k, v in record.items() if _non_finite(v)), "?")
-        raise UserError(f"step {step} (t {record['t']} s): {bad} is not a finite number; the run stops "
-                        "(is the network config stable?)") from None
-
-
-def _non_finite(v) -> bool:
-    if isinstance(v, float):
-        return not math.isfinite(v)
-    if isinstance(v, list | tuple):
-        return any(_non_finite(e) for e in v)
-    return isinstance(v, dict) and any(_non_finite(e) for e in v.values())
-
-
-class _Trajectory:
-    """The mission robot's path for the plot, at most MAX_PLOT_POINTS points however long the run:
-    when full, every other point is dropped and only every second new one is kept from then on."""
-
-    def __init__(self) -> None:
-        self.points: list[tuple[float, float]] = []
-        self._stride, self._seen = 1, 0
-
-    def add(self, xy) -> None:
-        if self._seen % self._stride == 0:
-            self.points.append((float(xy[0]), float(xy[1])))
-            if len(self.points) >= MAX_PLOT_POINTS:
-                self.points = self.points[::2]
-                self._stride *= 2
-        self._seen += 1
-
-
 def _header(bot, **fields) -> dict:
     """run.json: what the run was, and the world file as the run loaded it, so that `seedtool replay`
     draws the run's own geometry whatever becomes of the file."""
@@ -169,34 +132,6 @@ def _header(bot, **fields) -> dict:
     return {"format": "seedtool.run", "version": 1, **fields, "tool_version": __version__,
             "created": datetime.now(timezone.utc).isoformat(timespec="seconds"), "period_s": IR_PERIOD_S,
             "world": None if world is None else {"name": world.name, "toml": text}}
-
-
-def _film(out: Path, video: Path, speed: float) -> str | None:
-    """Film the finished run from its log; a failure is a note, never the end of the summary."""
-    from seedtool.replay import film
-
-    try:
-        return film(out, video, speed)["video"]
-    except Exception as err:
-        print(f"seedtool run: no video ({describe(err)})", file=sys.stderr)
-    except KeyboardInterrupt:
-        print("seedtool run: no video (interrupted)", file=sys.stderr)
-    return None
-
-
-def _plot(robot, path: Path, trajectory: list[tuple[float, float]]) -> bool:
-    """Draw the trajectory if there is a world and a path; a failure is a note, never the end of the summary."""
-    try:
-        world = getattr(robot, "world", None)
-        if world is None or not trajectory:
-            return False
-        from sim.draw import draw_map
-
-        draw_map(world, path, np.asarray(trajectory))
-        return True
-    except Exception as err:
-        print(f"seedtool run: no trajectory plot ({describe(err)})", file=sys.stderr)
-        return False
 
 
 def run(
@@ -221,7 +156,7 @@ def run(
                                       "or a shipped one: loopback (the default) or usrpwd (with a credentials "
                                       "file; docs/zenoh.md)."),
     calibration: Path = typer.Option(None, "--calibration", help=CALIBRATION_HELP),
-    video: Path = typer.Option(None, "--video", help="Also film the run from its log once the robot is closed: .mp4 "
+    video: Path = typer.Option(None, "--video", help="Also film the run as it goes: .mp4 "
                                "(an animated GIF where no codec is found) or .gif; as `seedtool replay` makes."),
     speed: float = typer.Option(1.0, "--speed", help="--video's playback speed, times real time."),
 ) -> None:
@@ -255,11 +190,9 @@ def run(
     elif speed != 1.0:
         raise UserError(f"--speed {speed}: is --video's playback speed; give --video too")
     out, created = _out_folder(out)
-    log_path, plot_path = out / LOG, out / PLOT
 
     introspect = getattr(ctl, "introspect", None)
     odometer = Odometer()
-    trajectory = _Trajectory()
     last = {"t": 0.0, "steps": 0}
     status = None
     failure: BaseException | None = None
@@ -275,10 +208,11 @@ def run(
     what = controller.value + (f" ({ablation.value})" if controller is ControllerKind.ais else
                                f" {source}" if controller is ControllerKind.robot else "")
     try:
-        log = LineLog(log_path)  # a new file: never over another run's log
-    except OSError as err:
+        stream = Stream([RunLog(out), TrajectoryPlot(out / PLOT, getattr(bot, "world", None))]
+                        + ([Film(video, speed, out)] if video is not None else []))
+    except BaseException:
         bot.close()
-        raise UserError(f"--out {out}: cannot write {LOG} ({reason(err)})") from None
+        raise
 
     def on_step(t, sensed, speeds):
         poses = (bot.poses if has_poses else (bot.pose,)) if has_pose else None
@@ -287,31 +221,25 @@ def run(
             record["odometry_pose"] = [round(v, 4) for v in odometer.update(sensed.odometry)]
         if introspect is not None:
             record |= introspect()
-        log.write(_json_line(record, last["steps"]))  # a whole line at once: a crash loses no finished step
+        stream.step(record)
         last["steps"] += 1
         last["t"] = t
-        if has_pose:
-            trajectory.add(bot.pose[:2])
 
     try:
         print(f"seedtool run: {what} on {robot}, seed {seed}; log in {out}", file=sys.stderr, flush=True)
-        header = _header(bot, robot=robot, controller=controller.value, ablation=ablation.value, seed=seed,
-                         seeds=None if seed_path is None else str(seed_path),
-                         config=None if config is None else str(config))
-        write_atomic(out / HEADER, json.dumps(header))  # WriteFailed on a full disk: the robot stops first
+        stream.start(_header(bot, robot=robot, controller=controller.value, ablation=ablation.value, seed=seed,
+                             seeds=None if seed_path is None else str(seed_path),
+                             config=None if config is None else str(config)))
         status = loop_run(bot, ctl, max_time=max_time, on_step=on_step)
     except BaseException as err:  # Ctrl-C, SIGTERM, a lost link, a full disk: the summary still follows
         failure = err
     finally:
         _stop(bot)  # the motors first: nothing before it can fail
-        log.close()
     if failure is not None:
         try:
             status = bot.status()  # the supervisor's view so far, where there is one (no I/O)
         except Exception:
             status = None
-    plotted = _plot(bot, plot_path, trajectory.points)
-    filmed = _film(out, video, speed) if video is not None else None
 
     completed = bool(status and status.completed)
     time_s = status.time_s if status else last["t"]
@@ -341,10 +269,14 @@ def run(
         "calibration": None if calibration is None else str(calibration),
         "seed": seed,
         "tool_version": __version__,
-        "log": str(log_path),
-        "plot": str(plot_path) if plotted else None,
-        "video": filmed,
+        "log": str(out / LOG),
+        "plot": None,
+        "video": None,
     }
+    try:
+        result |= stream.close(result)  # the film and the plot are finished here, the robot stopped
+    except BaseException as err:
+        failure = failure or err
     try:
         _summary(result, status, what, as_json)
     except OSError as err:  # stdout on a full disk

@@ -288,39 +288,68 @@ def _text(img, text: str, at, colour, scale: float = 0.45) -> None:
 
 
 def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: float) -> tuple[Path, int]:
-    """Write BGR frames (all of one size) to path as MP4 (OpenCV's VideoWriter), or as an animated GIF if
-    path ends in .gif or no MP4 codec opens (then at path with .gif): (the path written, frames).
-    Atomic: the file appears complete or not at all."""
-    path = Path(path)
-    kind = "gif" if path.suffix.lower() == ".gif" else "mp4"
+    """Write BGR frames (all of one size) to path (see VideoFile): (the path written, frames)."""
     frames = iter(frames)
     first = next(frames, None)
     if first is None:
         raise ValueError("no frames to write")
-    height, width = first.shape[:2]
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".mp4" if kind == "mp4" else ".gif")
-    os.close(fd)
+    video = VideoFile(path, fps, (first.shape[1], first.shape[0]))
     try:
-        writer = _Mp4(tmp, fps, (width, height)) if kind == "mp4" else None
-        if writer is not None and not writer.ok:
-            writer, path = None, path.with_suffix(".gif")
-        if writer is None:
-            writer = _Gif(tmp, fps, (width, height))
-        n = 0
-        try:
-            for frame in itertools.chain([first], frames):
-                writer.write(frame)
-                n += 1
-        finally:
-            writer.close()
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; a saved file is not
-        os.replace(tmp, path)
+        for frame in itertools.chain([first], frames):
+            video.write(frame)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        video.discard()
         raise
-    return path, n
+    return video.close()
+
+
+class VideoFile:
+    """A film written a frame at a time: MP4 (OpenCV's VideoWriter), or an animated GIF if path ends in
+    .gif or no MP4 codec opens (then at path with .gif). Frames go to a hidden file beside path, which
+    close() puts in place; discard() (or a failed close) leaves nothing: the film appears complete or
+    not at all."""
+
+    def __init__(self, path: str | os.PathLike, fps: float, size: tuple[int, int]) -> None:
+        """size: (width, height) of every frame."""
+        self.path = Path(path)
+        kind = "gif" if self.path.suffix.lower() == ".gif" else "mp4"
+        fd, self._tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=f".{kind}")
+        os.close(fd)
+        self.frames = 0
+        try:
+            self._writer = _Mp4(self._tmp, fps, size) if kind == "mp4" else None
+            if self._writer is not None and not self._writer.ok:
+                self._writer, self.path = None, self.path.with_suffix(".gif")
+            if self._writer is None:
+                self._writer = _Gif(self._tmp, fps, size)
+        except BaseException:
+            Path(self._tmp).unlink(missing_ok=True)
+            raise
+
+    def write(self, frame: np.ndarray) -> None:
+        self._writer.write(frame)
+        self.frames += 1
+
+    def close(self) -> tuple[Path, int]:
+        """Finish the film and put it in place: (the path written, frames)."""
+        try:
+            self._writer.close()
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(self._tmp, 0o666 & ~umask)  # mkstemp makes it private; a saved file is not
+            os.replace(self._tmp, self.path)
+        except BaseException:
+            self.discard()
+            raise
+        return self.path, self.frames
+
+    def discard(self) -> None:
+        """Leave nothing behind."""
+        try:
+            self._writer.close()
+        except Exception:
+            pass
+        Path(self._tmp).unlink(missing_ok=True)
 
 
 class _Mp4:

@@ -143,7 +143,7 @@ def test_a_failing_video_leaves_the_summary_and_the_log(tmp_path, monkeypatch):
     def broken(*args, **kw):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr("sim.video.write_video", broken)
+    monkeypatch.setattr("sim.video.VideoFile.write", broken)
     monkeypatch.chdir(tmp_path)
     outcome = cli("run", "--controller", "hand", "--json", "--out", "o", "--max-time", "5", "--video", "o.mp4")
     assert outcome.code == 0, outcome
