@@ -110,6 +110,16 @@ def test_replay_makes_a_gif_with_the_same_frames_and_a_failing_codec_falls_back_
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o", "o.gif", "x.gif"]  # no temporary file left
 
 
+def test_run_and_replay_feed_the_film_the_same_records(tmp_path, monkeypatch):
+    """One step stream, many sinks: the film `run --video` makes live and the one `replay` makes from the
+    log are the same file, byte for byte (GIF: no timestamps in it)."""
+    monkeypatch.chdir(tmp_path)
+    assert cli("run", "--controller", "hand", "--max-time", "20", "--out", "o", "--video", "live.gif").code == 0
+    assert cli("replay", "o", "--video", "again.gif").code == 0
+    live, again = (tmp_path / "live.gif").read_bytes(), (tmp_path / "again.gif").read_bytes()
+    assert len(decoded(tmp_path / "live.gif")) == len(steps(tmp_path / "o")) > 50 and live == again
+
+
 def test_replay_draws_the_runs_own_world_after_the_file_changed(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     shutil.copy(WORLDS_DIR / "world1.toml", tmp_path / "mine.toml")
