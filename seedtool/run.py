@@ -159,6 +159,8 @@ def run(
     video: Path = typer.Option(None, "--video", help="Also film the run as it goes: .mp4 "
                                "(an animated GIF where no codec is found) or .gif; as `seedtool replay` makes."),
     speed: float = typer.Option(1.0, "--speed", help="--video's playback speed, times real time."),
+    bag: Path = typer.Option(None, "--bag", help="Also write the run as it goes as a rosbag2 (a new .mcap file), as "
+                             "`seedtool export-bag` makes (pip install '.[ros2]'; docs/ros2.md)."),
 ) -> None:
     """Run a controller (idiotypic network or hand-designed) on a robot."""
     from ais_runtime.config import load_config
@@ -189,6 +191,11 @@ def run(
         check_video(video, speed)
     elif speed != 1.0:
         raise UserError(f"--speed {speed}: is --video's playback speed; give --video too")
+    if bag is not None:
+        from seedtool.export_bag import Bag, check_bag
+
+        check_bag(bag)
+        bag_sink = Bag(bag)  # rosbags is there, before the robot is opened
     out, created = _out_folder(out)
 
     introspect = getattr(ctl, "introspect", None)
@@ -209,7 +216,8 @@ def run(
                                f" {source}" if controller is ControllerKind.robot else "")
     try:
         stream = Stream([RunLog(out), TrajectoryPlot(out / PLOT, getattr(bot, "world", None))]
-                        + ([Film(video, speed, out)] if video is not None else []))
+                        + ([Film(video, speed, out)] if video is not None else [])
+                        + ([bag_sink] if bag is not None else []))
     except BaseException:
         bot.close()
         raise
@@ -272,6 +280,7 @@ def run(
         "log": str(out / LOG),
         "plot": None,
         "video": None,
+        "bag": None,
     }
     try:
         result |= stream.close(result)  # the film and the plot are finished here, the robot stopped
@@ -320,4 +329,5 @@ def _summary(result: dict, status, what: str, as_json: bool) -> None:
         typer.echo(f"  antibody switches {result['switches']}, recruitments from other groups "
                    f"{result['recruitments']}, failures {result['failures']}, group resets {result['group_resets']}")
     typer.echo(f"  log {result['log']}" + (f", plot {result['plot']}" if result["plot"] else "")
-               + (f", video {result['video']}" if result["video"] else ""))
+               + (f", video {result['video']}" if result["video"] else "")
+               + (f", bag {result['bag']}" if result["bag"] else ""))

@@ -143,3 +143,23 @@ def test_a_robot_gone_silent_ends_the_run_in_one_line_exit_3(router, tmp_path):
 def test_bad_ros2_options_are_one_line_exit_2(args, words):
     done = subprocess.run([SEEDTOOL, *args], capture_output=True, text=True, timeout=STARTUP_S)
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and words in done.stderr, done.stderr
+
+
+def test_run_with_bag_writes_what_export_bag_writes_from_its_log(tmp_path):
+    """`run --bag` is the bag sink fed live; `export-bag` is the same sink fed from the run's log."""
+    from rosbags.rosbag2 import Reader
+
+    live, later = tmp_path / "live.mcap", tmp_path / "later.mcap"
+    done = subprocess.run([SEEDTOOL, "run", "--robot", "sim:world1", "--engine", "compiled", "--max-time", "20",
+                           "--json", "--out", str(tmp_path / "o"), "--bag", str(live)],
+                          capture_output=True, text=True, timeout=STARTUP_S * 4)
+    assert done.returncode == 0 and json.loads(done.stdout)["bag"] == str(live), done.stderr
+    done = subprocess.run([SEEDTOOL, "export-bag", str(tmp_path / "o"), str(later)], capture_output=True, text=True,
+                          timeout=STARTUP_S * 4)
+    assert done.returncode == 0, done.stderr
+    messages = {}
+    for path in (live, later):
+        with Reader(path) as reader:
+            messages[path] = [(c.topic, t, bytes(raw)) for c, t, raw in reader.messages()]
+    assert messages[live] == messages[later] and len(messages[live]) > 100
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["later.mcap", "live.mcap", "o"]  # no folder left behind
