@@ -38,7 +38,7 @@ import zenoh
 
 from bridge.sercom import steps_to_units, units_to_steps
 from bridge.zenoh import (CONNECT_TIMEOUT_S, LINK_GRACE_S, REPLY_TIMEOUT_S, WHEEL_TIMEOUT_S, Guard, _callback,
-                          _open, _Throttle, _zenoh_error, endpoints, make_config)
+                          _open, _Throttle, _zenoh_error, endpoints, make_config, served_world)
 from seeds.errors import LinkLost, LinkRefused, UserError
 from seeds.odometry import STEP_RAD
 from seeds.robot import IR_PERIOD_S, N_IR, Observation, Robot, Status
@@ -1076,12 +1076,7 @@ class Ros2Robot:
     def world(self):
         """A served sim's world, loaded here by the name its status gives; an AttributeError otherwise."""
         if self._world is None:
-            try:
-                from sim.world import load_world
-
-                self._world = load_world(self._world_name)
-            except Exception:
-                raise AttributeError(f"robot {self.name}: no world known here") from None
+            self._world = served_world(self._world_name, self.name)
         return self._world
 
     def close(self) -> None:

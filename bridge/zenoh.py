@@ -695,9 +695,15 @@ def serve(
     ready: Callable[[RobotServer], None] | None = None,
 ) -> None:
     """Serve `robot` as `name` until Ctrl-C or its robot fails; the motors end stopped and the robot closed."""
+    until_done(lambda: RobotServer(robot, name, config, listen=listen, connect=connect, pace_s=pace_s, info=info,
+                                   on_new_host=on_new_host), robot, name, ready)
+
+
+def until_done(make_server: Callable[[], Any], robot: Robot, name: str, ready: Callable | None = None) -> None:
+    """Run the server `make_server()` opens (a RobotServer, a bridge.ros2.Ros2Server) until Ctrl-C, SIGTERM
+    or its robot fails (its `done`, its `error`); whatever happens, the motors end stopped and the robot closed."""
     try:
-        with RobotServer(robot, name, config, listen=listen, connect=connect, pace_s=pace_s, info=info,
-                         on_new_host=on_new_host) as server:
+        with make_server() as server:
             if ready is not None:
                 ready(server)
             while not server.done.wait(timeout=0.5):  # a timed wait keeps Ctrl-C responsive
@@ -710,6 +716,17 @@ def serve(
                 last()
             except Exception as err:  # the robot's own link may be what failed; keep the first error
                 log.error("robot %s: %s", name, err)
+
+
+def served_world(world: str | None, robot: str):
+    """The world a served sim names (sim.world.World), loaded here; an AttributeError (so `hasattr` says no)
+    when there is none."""
+    try:
+        from sim.world import load_world
+
+        return load_world(world)
+    except Exception:
+        raise AttributeError(f"robot {robot}: no world known here") from None
 
 
 class ZenohRobot:
@@ -902,12 +919,7 @@ class ZenohRobot:
     def world(self):
         """The served sim's world (sim.world.World), loaded here by name; an AttributeError otherwise."""
         if self._world is None:
-            try:
-                from sim.world import load_world
-
-                self._world = load_world(self.info["world"])
-            except Exception:
-                raise AttributeError(f"robot {self.name!r}: no world known here") from None
+            self._world = served_world(self.info["world"], repr(self.name))
         return self._world
 
     def close(self) -> None:

@@ -14,6 +14,7 @@ def serve_ros2(robot_spec: str, namespace: str, zenoh_config: Path | None, liste
                engine: str | None, distro: str | None, domain: int | None, camera_width: int) -> None:
     """Serve the robot until Ctrl-C, SIGTERM or its failure; the motors end stopped and the robot closed."""
     from bridge.ros2 import Ros2Server, distro_of, domain_of, namespace_of
+    from bridge.zenoh import until_done
     from seedtool.zenoh_cmd import _open_served, _ready
 
     namespace, ros_distro, domain = namespace_of(namespace), distro_of(distro), domain_of(domain)
@@ -22,19 +23,8 @@ def serve_ros2(robot_spec: str, namespace: str, zenoh_config: Path | None, liste
                         "--clock realtime or xN")
     robot, kind, pace, _ = _open_served(robot_spec, clock, seed, gui, calibration=calibration, engine=engine)
     reset = getattr(robot, "reset", None)  # a sim: every new host gets a fresh, reproducible episode
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))  # unwinds through the motor stop below
-    try:
-        with Ros2Server(robot, namespace, zenoh_config, distro=ros_distro, domain=domain, pace_s=pace,
-                        camera_width=camera_width, listen=listen, connect=connect,
-                        reset=None if reset is None else lambda: reset(seed)) as server:
-            _ready(server, robot=robot_spec, clock=clock)
-            while not server.done.wait(timeout=0.5):  # a timed wait keeps Ctrl-C responsive
-                pass
-            if server.error is not None:
-                raise server.error
-    finally:
-        for last in (lambda: robot.drive(0.0, 0.0), robot.close):
-            try:
-                last()
-            except Exception as err:  # the robot's own link may be what failed; keep the first error
-                print(f"seedtool serve: {err}", file=sys.stderr)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))  # unwinds through the motor stop in until_done
+    until_done(lambda: Ros2Server(robot, namespace, zenoh_config, distro=ros_distro, domain=domain, pace_s=pace,
+                                  camera_width=camera_width, listen=listen, connect=connect,
+                                  reset=None if reset is None else lambda: reset(seed)),
+               robot, f"/{namespace}", lambda server: _ready(server, robot=robot_spec, clock=clock))
