@@ -673,10 +673,13 @@ class Ros2Server:
                     if self.guard.holder is not None:  # the host's answer to the last reading is waited for
                         self._answered.wait(ANSWER_WAIT_S)
                     next_tick = max(next_tick, time.monotonic()) + self.pace_s
+                if not self.sim:  # a real robot's step is the wait for its tick: commands come meanwhile
+                    self.robot.step()
                 with self._lock:
                     if self._closed or not self._running or self._fresh is not None:
                         continue
-                    self.robot.step()
+                    if self.sim:
+                        self.robot.step()
                     reading = self._snapshot()
                     status = reading["status"]
                     if status is not None and status.done:

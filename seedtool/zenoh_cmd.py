@@ -104,7 +104,8 @@ def serve(
     if ros2 is not None:
         from seedtool.ros2_cmd import serve_ros2
 
-        serve_ros2(robot, ros2, zenoh_config, listen, connect, clock or "realtime", seed, gui,
+        default = "realtime" if robot.partition(":")[0] == "sim" else "lockstep"  # a real robot keeps its own
+        serve_ros2(robot, ros2, zenoh_config, listen, connect, clock or default, seed, gui,
                    calibration=calibration, engine=engine, distro=ros_distro, domain=domain_id,
                    camera_width=camera_width)
         return

@@ -163,3 +163,28 @@ def test_run_with_bag_writes_what_export_bag_writes_from_its_log(tmp_path):
             messages[path] = [(c.topic, t, bytes(raw)) for c, t, raw in reader.messages()]
     assert messages[live] == messages[later] and len(messages[live]) > 100
     assert sorted(p.name for p in tmp_path.iterdir()) == ["later.mcap", "live.mcap", "o"]  # no folder left behind
+
+
+def test_serve_ros2_puts_a_serial_e_puck_on_ros2(router):
+    """`seedtool serve --robot serial:PTY --ros2 NS` over the serial bridge's own mock at real time: sercom
+    -> ROS 2 -> host; a real robot keeps its own clock, has no supervisor and sends no pose."""
+    from bridge.ros2 import Ros2Robot
+    from seeds.robot import IR_PERIOD_S
+
+    with seedtool("mock", "serial", "--world", "world1", "--clock", "realtime") as serial_mock:
+        pty_path = (serial_mock.line() or "").strip()
+        assert pty_path, serial_mock.err
+        server = seedtool("serve", "--robot", f"serial:{pty_path}", "--ros2", "wired", "--connect", router)
+        with server:
+            first = json.loads(server.line() or "{}")
+            assert first.get("ros2") == "/wired", server.err
+            with Ros2Robot("wired", connect=[router], listen=["tcp/127.0.0.1:0"]) as host:
+                assert not host.sim and host.status() is None and not hasattr(host, "pose")
+                readings = []
+                for _ in range(6):
+                    host.drive(200.0, 200.0)
+                    host.step()
+                    readings.append(host.read())
+            ts = [o.t for o in readings]
+            assert all(0.5 * IR_PERIOD_S < b - a < 3 * IR_PERIOD_S for a, b in zip(ts, ts[1:])), ts  # its own clock
+            assert readings[-1].odometry[0] > readings[1].odometry[0] > 0, readings  # driven forward
