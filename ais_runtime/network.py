@@ -165,6 +165,7 @@ class Network:
         self.S = np.zeros(self.n)
         self.activation = np.zeros(self.n)
         self.provisional: int | None = None
+        self._t: float | None = None  # the time of the last step
         self.reward: int | None = None
         self.event: str | None = None
 
@@ -273,6 +274,7 @@ class Network:
 
     def step(self, antigen: int, t: float, reward: int | None, stalled: bool = False) -> int:
         """learn (when there is a previous action) then decide; the winner's index."""
+        self._t = t
         if reward is not None:
             self.learn(reward, antigen, t)
         else:
@@ -306,7 +308,8 @@ class Network:
         return None if self._winner is None else divmod(self._winner, self.pool)
 
     def introspect(self) -> dict:
-        """The last step for the log: the chosen antibody and the best candidates' state."""
+        """The last step for the log: the chosen antibody, the best candidates' state and, with
+        cycle_evidence, the confinement's evidence."""
         w, a = self._winner, self._winner_antigen
         top = np.argsort(-self.activation, kind="stable")[:TOP]
         out = {
@@ -315,9 +318,12 @@ class Network:
             "candidates": [int(i) for i in top],
             "activation": [round(float(x), 6) for x in self.activation[top]],
             "concentration": [round(float(x), 6) for x in self.c[top]],
+            "stimulation": [round(float(x), 6) for x in self.S[top]],
             "paratope": [round(float(x), 6) for x in self.P[top, a]],
             "reward": self.reward,
         }
+        if self.confinement is not None:
+            out["cycle"] = round(self.cycle_share(self._t), 4)
         if self.event:
             out["event"] = self.event
         return out

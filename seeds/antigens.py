@@ -87,6 +87,7 @@ class Sensed:
     collisions: int  # consecutive "collision" readings, this one included
     odometry: tuple[int, int] | None = None  # the reading's cumulative wheel steps, where the robot has them
     prox: tuple[int, ...] = ()  # the 8 raw IR values it was classified from
+    camera: bytes | None = None  # the frame read this period (RGB, row by row), None when the camera was not read
 
 
 class Perception:
@@ -101,9 +102,11 @@ class Perception:
         self._nears = 0
         self._collisions = 0
 
-    def update(self, prox, marker: Blob | None | bool = False, odometry: tuple[int, int] | None = None) -> Sensed:
+    def update(self, prox, marker: Blob | None | bool = False, odometry: tuple[int, int] | None = None,
+               camera: bytes | None = None) -> Sensed:
         """prox: 8 raw IR values; marker: a new blob verdict (Blob or None), or False if no frame was read;
-        odometry: the reading's wheel steps (seeds.robot.Observation), passed on."""
+        odometry: the reading's wheel steps (seeds.robot.Observation) and camera: the frame the verdict came
+        from, passed on."""
         if marker is not False:
             self.marker = marker
         i_max, v_max = strongest(prox)
@@ -116,4 +119,4 @@ class Perception:
             self._collisions = 0
         else:
             self._nears = self._collisions = 0
-        return Sensed(antigen, i_max, v_max, self.marker, self._nears, self._collisions, odometry, tuple(prox))
+        return Sensed(antigen, i_max, v_max, self.marker, self._nears, self._collisions, odometry, tuple(prox), camera)

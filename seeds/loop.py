@@ -13,7 +13,7 @@ from typing import Protocol
 
 from seeds.antigens import OBSTACLE_THRESHOLD, Perception, Sensed
 from seeds.robot import CAMERA_PERIOD_S, IR_PERIOD_S, Observation, Robot, Status
-from seeds.vision import find_marker
+from seeds.vision import CAMERA_HEIGHT, CAMERA_WIDTH, find_marker
 
 _CLOCK_SLACK = 1e-6  # IR ticks are multiples of 192 ms; absorb float round-off in the camera schedule
 
@@ -34,11 +34,14 @@ class Senses:
 
     def sense(self, robot: Robot) -> tuple[Observation, Sensed]:
         obs = robot.read()
-        marker = False
+        marker, camera = False, None
         if max(obs.prox) < OBSTACLE_THRESHOLD and obs.t - self._last_frame >= CAMERA_PERIOD_S - _CLOCK_SLACK:
-            marker = find_marker(robot.look())
+            frame = robot.look()
+            marker = find_marker(frame)
+            if frame.shape == (CAMERA_HEIGHT, CAMERA_WIDTH, 3):  # the paper's view, which every Robot gives
+                camera = frame.tobytes()
             self._last_frame = obs.t
-        return obs, self.perception.update(obs.prox, marker, obs.odometry)
+        return obs, self.perception.update(obs.prox, marker, obs.odometry, camera)
 
 
 def run(
@@ -67,20 +70,23 @@ def run(
 def step_record(t: float, sensed: Sensed, speeds, poses=None, status: Status | None = None) -> dict:
     """The step record `seedtool run` logs (a line of steps.jsonl) and a frame is drawn from: the time,
     the antigen, the wheels, the odometry (the reading's wheel steps, or None; `seedtool run` fills in
-    odometry_pose), the IR and the marker (x, size) as sensed; with poses (the mission robot's first,
-    then its dummies'), where the robots were; with a supervisor's status, its doors and collisions."""
+    odometry_pose), the IR, the marker (x, size) as sensed and the camera frame when one was read this
+    period (hex, RGB row by row); with poses (the mission robot's first, then its dummies'), where the
+    robots were; with a supervisor's status, its doors, collisions and stalls."""
     marker = sensed.marker
     odometry = sensed.odometry
     record = {"t": round(t, 3), "antigen": int(sensed.antigen), "left": speeds[0], "right": speeds[1],
               "odometry": None if odometry is None else list(odometry), "odometry_pose": None,
               "prox": list(sensed.prox),
-              "marker": None if marker is None else [round(marker.x, 4), round(marker.size, 4)]}
+              "marker": None if marker is None else [round(marker.x, 4), round(marker.size, 4)],
+              "camera": None if sensed.camera is None else sensed.camera.hex()}
     if poses:
         record["pose"] = _rounded(poses[0])
         if len(poses) > 1:
             record["dummies"] = [_rounded(p) for p in poses[1:]]
     if status is not None:
         record["doors"], record["collisions"] = status.doors, status.collisions
+        record["stalls"], record["stalled_s"] = status.stalls, round(status.stalled_s, 3)
     return record
 
 

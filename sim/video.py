@@ -60,15 +60,36 @@ def _bgr(rgb) -> tuple[int, int, int]:
     return int(rgb[2]), int(rgb[1]), int(rgb[0])
 
 
+def ir_colours(values) -> np.ndarray:
+    """RGB (uint8, ... x 3) of IR rays by their readings: green-grey below Table 1's obstacle threshold, amber
+    to orange while near, magenta from the collision threshold on."""
+    v = np.asarray(values, dtype=float)[..., None]
+    w = np.clip((v - OBSTACLE_THRESHOLD) / (COLLISION_THRESHOLD - OBSTACLE_THRESHOLD), 0.0, 1.0)
+    near = np.rint(np.add(IR_NEAR[0], w * np.subtract(IR_NEAR[1], IR_NEAR[0])))  # half to even, as round()
+    return np.where(v >= COLLISION_THRESHOLD, IR_COLLISION, np.where(v < OBSTACLE_THRESHOLD, IR_FAR, near)).astype(np.uint8)
+
+
 def ir_colour(value: float) -> tuple[int, int, int]:
-    """RGB of an IR ray: green-grey below Table 1's obstacle threshold, amber to orange while near, magenta
-    from the collision threshold on."""
-    if value >= COLLISION_THRESHOLD:
-        return IR_COLLISION
-    if value < OBSTACLE_THRESHOLD:
-        return IR_FAR
-    w = (value - OBSTACLE_THRESHOLD) / (COLLISION_THRESHOLD - OBSTACLE_THRESHOLD)
-    return tuple(round(a + w * (b - a)) for a, b in zip(*IR_NEAR))
+    """RGB of one IR ray (ir_colours)."""
+    return tuple(int(c) for c in ir_colours(value))
+
+
+def blob_columns(marker) -> tuple[float, float]:
+    """The columns [a, b) of the camera's row a blob [x, size] covers: centred at x, as wide as its size (a
+    fraction of all pixels; a marker spans the rows), at least one pixel."""
+    cols = max(1.0, marker[1] * CAMERA_WIDTH)
+    centre = (marker[0] + 1) / 2 * CAMERA_WIDTH
+    return max(0.0, centre - cols / 2), min(float(CAMERA_WIDTH), centre + cols / 2)
+
+
+def doors_closing(world: World, closed, record: dict) -> list[int]:
+    """The doors (indices) not yet in `closed` that close at this step record: the supervisor's rule
+    (sim.robot.SimRobot.step), a door is shut once the robot has passed it and is clear of the doorway."""
+    if "pose" not in record:
+        return []
+    x, y, _ = record["pose"]
+    return [k for k in range(len(world.doors))
+            if k not in closed and record.get("doors", k + 1) > k and world.beyond_door(k, x, y)]
 
 
 def playback(speed: float, period_s: float) -> tuple[int, float]:
@@ -155,9 +176,7 @@ class Film:
         if self._last is not None and here != self._last:
             cv2.line(self._canvas, self._last, here, _bgr(TRAIL), 1, cv2.LINE_AA)
         self._last = here
-        for k in range(len(self.world.doors)):  # the supervisor's rule (sim.robot.SimRobot.step)
-            if k not in self._closed and record.get("doors", k + 1) > k and self.world.beyond_door(k, x, y):
-                self._closed.add(k)
+        self._closed.update(doors_closing(self.world, self._closed, record))
         if not draw:
             return None
         img = self._canvas.copy()
@@ -180,28 +199,16 @@ class Film:
     def _rays(self, img, pose, prox) -> None:
         if not prox:
             return
-        x, y, h = pose
-        c, s = math.cos(h), math.sin(h)
-        for (px, py), a, value in zip(epuck.IR_POSITIONS, epuck.IR_HEADINGS, prox):
-            sx, sy = x + px * c - py * s, y + px * s + py * c
-            ex, ey = sx + epuck.IR_RANGE * math.cos(h + a), sy + epuck.IR_RANGE * math.sin(h + a)
-            cv2.line(img, self._pt(sx, sy), self._pt(ex, ey), _bgr(ir_colour(value)), 2, cv2.LINE_AA)
+        for (start, end), value in zip(ir_rays(np.array([pose]))[0], prox):
+            cv2.line(img, self._pt(*start), self._pt(*end), _bgr(ir_colour(value)), 2, cv2.LINE_AA)
 
     def _camera(self, img, pose, marker) -> None:
-        x, y, h = pose
-        cx, cy = epuck.CAMERA_POSITION
-        sx, sy = x + cx * math.cos(h) - cy * math.sin(h), y + cx * math.sin(h) + cy * math.cos(h)
-        for side in (-1, 1):
-            a = h + side * CAMERA_FOV_RAD / 2
-            cv2.line(img, self._pt(sx, sy), self._pt(sx + FOV_RAY_M * math.cos(a), sy + FOV_RAY_M * math.sin(a)),
-                     _bgr(FOV), 1, cv2.LINE_AA)
-        if marker is not None:  # the blob's bearing (seeds.vision.Blob.bearing), to the nearest marker on it
-            a = h - math.atan(marker[0] * math.tan(CAMERA_FOV_RAD / 2))
-            dx, dy = math.cos(a), math.sin(a)
-            hits = [(d, m.colour) for m in self.world.markers
-                    if (d := _ray_hits(sx, sy, dx, dy, m.seg.a, m.seg.b)) is not None]
-            d, colour = min(hits, default=(FOV_RAY_M, FOV))
-            cv2.line(img, self._pt(sx, sy), self._pt(sx + d * dx, sy + d * dy), _bgr(colour), 1, cv2.LINE_AA)
+        (origin, *edges), = camera_rays(np.array([pose]))
+        for end in edges:
+            cv2.line(img, self._pt(*origin), self._pt(*end), _bgr(FOV), 1, cv2.LINE_AA)
+        if marker is not None:
+            end, colour = blob_ray(self.world, pose, marker)
+            cv2.line(img, self._pt(*origin), self._pt(*end), _bgr(colour or FOV), 1, cv2.LINE_AA)
 
     def _panel(self, img, r: dict) -> None:
         top, width = self.panel_top, self.size[0]
@@ -262,11 +269,44 @@ class Film:
         x0, y0 = at
         cell = 10
         cv2.rectangle(img, (x0, y0 - 8), (x0 + cell * CAMERA_WIDTH, y0), _bgr(DIM), 1)
-        cols = max(1.0, marker[1] * CAMERA_WIDTH)  # size is a fraction of all pixels; a marker spans the rows
-        centre = (marker[0] + 1) / 2 * CAMERA_WIDTH
-        a, b = max(0.0, centre - cols / 2), min(float(CAMERA_WIDTH), centre + cols / 2)
+        a, b = blob_columns(marker)
         colour = self.world.markers[0].colour if self.world.markers else CHOSEN
         cv2.rectangle(img, (x0 + round(a * cell), y0 - 7), (x0 + round(b * cell), y0 - 1), _bgr(colour), -1)
+
+
+def ir_rays(poses: np.ndarray) -> np.ndarray:
+    """The eight IR rays of robots at poses (n x [x, y, heading]), from each sensor out to IR_RANGE, in the
+    world: n x 8 x (start, end) x (x, y)."""
+    x, y, h = (poses[:, k, None] for k in range(3))
+    c, s = np.cos(h), np.sin(h)
+    px, py = np.array(epuck.IR_POSITIONS).T
+    sx, sy = x + px * c - py * s, y + px * s + py * c
+    a = h + np.array(epuck.IR_HEADINGS)
+    ends = np.stack([sx + epuck.IR_RANGE * np.cos(a), sy + epuck.IR_RANGE * np.sin(a)], -1)
+    return np.stack([np.stack([sx, sy], -1), ends], -2)
+
+
+def camera_rays(poses: np.ndarray) -> np.ndarray:
+    """The camera of robots at poses: n x (its position, the ends of its field of view's two edges, FOV_RAY_M
+    out) x (x, y)."""
+    x, y, h = (poses[:, k] for k in range(3))
+    cx, cy = epuck.CAMERA_POSITION
+    sx, sy = x + cx * np.cos(h) - cy * np.sin(h), y + cx * np.sin(h) + cy * np.cos(h)
+    edges = [h + side * CAMERA_FOV_RAD / 2 for side in (-1, 1)]
+    return np.stack([np.stack([sx, sy], -1)] + [np.stack([sx + FOV_RAY_M * np.cos(a), sy + FOV_RAY_M * np.sin(a)], -1)
+                                                 for a in edges], 1)
+
+
+def blob_ray(world: World, pose, marker) -> tuple[tuple[float, float], tuple[int, int, int] | None]:
+    """Where the blob's bearing (seeds.vision.Blob.bearing) from the camera of a robot at pose meets the
+    nearest marker, and that marker's colour; FOV_RAY_M out and None where it meets none."""
+    x, y, h = pose
+    (sx, sy), *_ = camera_rays(np.array([pose]))[0]
+    a = h - math.atan(marker[0] * math.tan(CAMERA_FOV_RAD / 2))
+    dx, dy = math.cos(a), math.sin(a)
+    hits = [(d, m.colour) for m in world.markers if (d := _ray_hits(sx, sy, dx, dy, m.seg.a, m.seg.b)) is not None]
+    d, colour = min(hits, default=(FOV_RAY_M, None))
+    return (float(sx + d * dx), float(sy + d * dy)), colour
 
 
 def _ray_hits(x, y, dx, dy, a, b) -> float | None:
