@@ -82,14 +82,14 @@ def episode_key(key: Sequence[int], r: int, crn: bool = False) -> tuple[int, ...
     return (*base, r) if r or crn else base
 
 
-def episode(robot, genome, L, key: Sequence[int], collision_rule: str, uses=None, age=None):
+def episode(robot, genome, L, key: Sequence[int], collision_rule: str, uses=None, age=None, on_step=None):
     """One episode of a GA robot from behaviours and L (and its counters: GAController); (Status, the
-    controller after the run)."""
+    controller after the run). on_step: as seeds.loop.run's."""
     sim_seed, rng = evaluation_seeds(key)
     controller = GAController(genome, rng, L, uses=uses, age=age)
     robot.reset(sim_seed)
     robot.supervisor.collision_rule = check_collision_rule(collision_rule)
-    return run(robot, controller), controller
+    return run(robot, controller, on_step=on_step), controller
 
 
 def evaluate(robot, task: dict) -> dict:

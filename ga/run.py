@@ -49,17 +49,18 @@ def _sigterm_as_interrupt():
 
 
 def evolve(run_dir: Path, workers: int, *, resume: bool = False, command: str = "", display: bool = True,
-           scheduler: str | None = None) -> seedfile.SeedFile:
+           scheduler: str | None = None, on_generation=None) -> seedfile.SeedFile:
     """Run (or resume) the GA in run_dir to its end, evaluating on `workers` local processes or on the
     Dask cluster at `scheduler`; the final seed file (identical either way). UserError at once if
-    another process is running it."""
+    another process is running it. on_generation(config, generation, its event record, its tasks) is
+    called after each generation is saved (seedtool/view.py's Rerun view)."""
     read_manifest(run_dir)  # a directory that is no run is refused before it gets a lock file
     with locked(run_dir):
-        return _evolve(run_dir, workers, resume, command, display, scheduler)
+        return _evolve(run_dir, workers, resume, command, display, scheduler, on_generation)
 
 
 def _evolve(run_dir: Path, workers: int, resume: bool, command: str, display: bool,
-            scheduler: str | None) -> seedfile.SeedFile:
+            scheduler: str | None, on_generation=None) -> seedfile.SeedFile:
     manifest = read_manifest(run_dir)
     config = config_of(manifest)
     scheme = parse_scheme(config.scheme)
@@ -113,6 +114,8 @@ def _evolve(run_dir: Path, workers: int, resume: bool, command: str, display: bo
                 save_checkpoint(run_dir, config, gen, rng.bit_generator.state, history)
                 events.write(json.dumps(record) + "\n")
                 view.generation(record, wall, sim_s)
+                if on_generation is not None:
+                    on_generation(config, gen, record, tasks)
             reevals = None
             if config.reeval:
                 view.note(f"re-evaluating the final five on {config.reeval} fresh episodes each")

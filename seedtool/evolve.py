@@ -38,6 +38,8 @@ def evolve(
     engine: str = ENGINE,
     scheduler: str = typer.Option(None, "--scheduler", help="Evaluate on the Dask cluster at this address, e.g. tcp://host:8786 (needs the cluster extra: pip install seedtool\\[cluster]); same result as local."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No per-generation display."),
+    rerun: str = typer.Option(None, "--rerun", help="Also show the run in Rerun, a generation at a time: spawn, "
+                              "serve or FILE.rrd (docs/view.md; the view extra)."),
 ) -> None:
     """Run the long-term phase: the paper's GA in the simulator (sections 4.2, 4.3, 5); writes a run
     directory ending in a seed file."""
@@ -58,6 +60,11 @@ def evolve(
     command = "seedtool " + shlex.join(sys.argv[1:])
     if scheduler is not None and not scheduler.strip():
         raise UserError("--scheduler '': expected a Dask scheduler address, e.g. tcp://host:8786")
+    target = None
+    if rerun is not None:
+        from seedtool.view import check_target
+
+        target = check_target(rerun)
     if resume is not None:
         given = [name for name, v in (("--world", world), ("--scheme", scheme), ("--seed", seed), ("--out", out),
                                       ("--generations", generations), ("--criteria", criteria),
@@ -66,7 +73,9 @@ def evolve(
                                       ("--engine", engine)) if v is not None]
         if given:
             raise UserError(f"--resume {resume}: the run keeps its own configuration; drop {', '.join(given)}")
-        garun.evolve(resume, n_workers, resume=True, command=command, display=not quiet, scheduler=scheduler)
+        _watched(target, lambda: resume, lambda watch: garun.evolve(
+            resume, n_workers, resume=True, command=command, display=not quiet, scheduler=scheduler,
+            on_generation=watch))
         return
     scheme_obj = parse_scheme(DEFAULT_SCHEME if scheme is None else scheme)
     spec, name, declared = world_spec(DEFAULT_WORLD if world is None else world)
@@ -88,8 +97,38 @@ def evolve(
                        crn=bool(crn), mutation=mutation or DEFAULT_BOUNDS,
                        reeval=REEVAL_EPISODES if reeval is None else reeval, engine=engine_of(engine))
     run_dir = out if out is not None else Path("runs") / f"{name}-{scheme_obj.name}-s{seed}"
-    rundir.new_run(run_dir, config, command)
-    garun.evolve(run_dir, n_workers, command=command, display=not quiet, scheduler=scheduler)
+
+    def start() -> Path:
+        rundir.new_run(run_dir, config, command)
+        return run_dir
+
+    _watched(target, start, lambda watch: garun.evolve(run_dir, n_workers, command=command, display=not quiet,
+                                                       scheduler=scheduler, on_generation=watch))
+
+
+def _watched(target, start, evolve) -> None:
+    """start() (the run directory), then evolve(on_generation) with --rerun's view as on_generation; the
+    viewer is started first, so that one that cannot start is refused before the run directory is made."""
+    if target is None:
+        start()
+        evolve(None)
+        return
+    from ga.rundir import read_manifest
+    from seedtool.view import EvolveRecording, release, start_viewer
+
+    viewer = start_viewer(target)
+    view, hold = None, False
+    try:
+        manifest = read_manifest(start())
+        cfg = manifest["config"]
+        view = EvolveRecording(target, manifest["run_id"], f"{cfg['world_name']} {cfg['scheme']} seed {cfg['seed']}",
+                               viewer)
+        evolve(view)
+        hold = True
+    finally:
+        if view is not None:
+            view.close()
+        release(viewer, hold=hold)
 
 
 def export(

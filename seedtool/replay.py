@@ -16,10 +16,12 @@ import typer
 
 from seeds.errors import UserError
 from seeds.files import FileRefused, load_json, parse_json, reason, show
+from seeds.vision import CAMERA_HEIGHT, CAMERA_WIDTH
 
 HEADER, LOG = "run.json", "steps.jsonl"
 MAX_HEADER_BYTES = 512 * 1024  # run.json holds the world file (at most 256 KiB, sim/world.py MAX_BYTES) and a few fields
 MAX_LINE_BYTES = 64 * 1024  # a step record is about 500 bytes
+CAMERA_BYTES = CAMERA_HEIGHT * CAMERA_WIDTH * 3  # a step's camera frame, RGB
 MAX_SPEED = 1000.0  # our choice: --speed up to 1000x real time (a 1250 s run in 1.25 s)
 VIDEO_SUFFIXES = (".mp4", ".gif")
 
@@ -80,6 +82,14 @@ def _numbers(v) -> bool:
     return isinstance(v, list) and all(map(_number, v))
 
 
+def _hex(v: str) -> bool:
+    try:
+        bytes.fromhex(v)
+    except ValueError:
+        return False
+    return True
+
+
 # What replay reads of a step record: (key, required, check, what it must be)
 _FIELDS = (
     ("t", True, _number, "a time in seconds"),
@@ -93,6 +103,10 @@ _FIELDS = (
     ("dummies", False, lambda v: isinstance(v, list) and len(v) <= 5 and all(map(_pose, v)), "a list of poses"),
     ("doors", False, _integer, "a count"),
     ("collisions", False, _integer, "a count"),
+    ("stalls", False, _integer, "a count"),
+    ("stalled_s", False, lambda v: _number(v) and v >= 0, "seconds"),
+    ("camera", False, lambda v: v is None or (isinstance(v, str) and len(v) == 2 * CAMERA_BYTES and _hex(v)),
+     f"null or {CAMERA_BYTES} bytes in hex"),
     ("chosen", False, lambda v: isinstance(v, list) and len(v) == 2 and all(_integer(e, 0, 7) for e in v),
      "[antigen, k]"),
     ("behaviour", False, lambda v: isinstance(v, str) and len(v) <= 200, "a behaviour"),
@@ -100,6 +114,8 @@ _FIELDS = (
      "antibody indices"),
     ("concentration", False, _numbers, "a list of numbers"),
     ("activation", False, _numbers, "a list of numbers"),
+    ("stimulation", False, _numbers, "a list of numbers"),
+    ("cycle", False, lambda v: _number(v) and 0 <= v <= 1, "a share 0-1"),
     ("reward", False, lambda v: v is None or _integer(v, -1000, 1000), "null or a score"),
     ("event", False, lambda v: v is None or (isinstance(v, str) and len(v) <= 200), "null or a note"),
 )
@@ -119,8 +135,9 @@ def _checked(record, where: str) -> dict:
         missing = [k for k in _NETWORK if k not in record]
         if missing:
             raise UserError(f"{where}: {missing[0]}: missing (the network's records have all of {', '.join(_NETWORK)})")
-        if not len(record["candidates"]) == len(record["concentration"]) == len(record["activation"]):
-            raise UserError(f"{where}: candidates, concentration and activation differ in length")
+        if not len(record["candidates"]) == len(record["concentration"]) == len(record["activation"]) \
+                == len(record.get("stimulation", record["candidates"])):
+            raise UserError(f"{where}: candidates, concentration, activation and stimulation differ in length")
     return record
 
 
@@ -201,20 +218,43 @@ def film(run_dir: Path, video: Path, speed: float) -> dict:
 def replay(
     run_dir: Path = typer.Argument(..., help="A run directory written by seedtool run (run.json, steps.jsonl)."),
     video: Path = typer.Option(None, "--video", help="The video to write: .mp4 (OpenCV's VideoWriter; an animated "
-                               "GIF where no codec is found) or .gif (default: RUN_DIR/run.mp4)."),
+                               "GIF where no codec is found) or .gif (default: RUN_DIR/run.mp4, unless --rerun)."),
     speed: float = typer.Option(1.0, "--speed", help="Playback speed, times real time (e.g. 10)."),
+    rerun: str = typer.Option(None, "--rerun", help="Show the run in Rerun instead (or as well, with --video): "
+                              "FILE.rrd, spawn or serve, as `seedtool run --rerun` made it (docs/view.md)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object instead of the summary."),
 ) -> None:
     """Film a run from its log, with no re-simulation: the world from above, the robot, its IR and camera,
-    and the controller's choices."""
+    and the controller's choices; or show it in Rerun."""
     if not run_dir.is_dir():
         raise UserError(f"{run_dir}: not a folder")
-    video = run_dir / "run.mp4" if video is None else video
-    check_video(video, speed)
-    info = film(run_dir, video, speed)
+    target = None
+    if rerun is not None:
+        from seedtool.view import check_target
+
+        target = check_target(rerun)
+        if speed != 1.0 and video is None:
+            raise UserError(f"--speed {speed}: is --video's playback speed; give --video too")
+    if video is None and target is None:
+        video = run_dir / "run.mp4"
+    if video is not None:
+        check_video(video, speed)
+    info = film(run_dir, video, speed) if video is not None else None
+    shown = None
+    if target is not None:
+        from seedtool.view import release, replay_recording
+
+        shown = replay_recording(run_dir, target)
+        viewer = shown.pop("viewer")
     if as_json:
-        typer.echo(json.dumps(info))
+        typer.echo(json.dumps(info if shown is None else shown if info is None else info | shown))
     else:
-        typer.echo(f"{info['video']}: {info['frames']} frames ({info['duration_s']:.1f} s at {info['fps']:g} fps, "
-                   f"{info['speed']:g}x real time) of {info['steps']} steps, {info['bytes'] / 1e6:.2f} MB, encoded in "
-                   f"{info['encode_s']:.1f} s ({info['encode_s_per_sim_min']:.2f} s per simulated minute)")
+        if info is not None:
+            typer.echo(f"{info['video']}: {info['frames']} frames ({info['duration_s']:.1f} s at {info['fps']:g} fps, "
+                       f"{info['speed']:g}x real time) of {info['steps']} steps, {info['bytes'] / 1e6:.2f} MB, "
+                       f"encoded in {info['encode_s']:.1f} s ({info['encode_s_per_sim_min']:.2f} s per simulated "
+                       "minute)")
+        if shown is not None:
+            typer.echo(f"{shown['rerun']}: {shown['steps']} steps in Rerun, sent in {shown['seconds']:.1f} s")
+    if shown is not None:
+        release(viewer)

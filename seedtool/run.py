@@ -21,6 +21,7 @@ from seeds.robot import IR_PERIOD_S
 from seedtool.calibrate import CALIBRATION_HELP, calibrated, load_for
 from seedtool.replay import HEADER, LOG, check_video
 from seedtool.robots import ENGINE, ROBOT_HELP
+from seedtool.view import TARGET_HELP as VIEW_HELP
 
 PLOT = "trajectory.png"
 DEFAULT_SEED_WORLD = "world1"  # whose reference seeds run in a world that has none of its own
@@ -224,6 +225,7 @@ def run(
     video: Path = typer.Option(None, "--video", help="Also film the run from its log once the robot is closed: .mp4 "
                                "(an animated GIF where no codec is found) or .gif; as `seedtool replay` makes."),
     speed: float = typer.Option(1.0, "--speed", help="--video's playback speed, times real time."),
+    rerun: str = typer.Option(None, "--rerun", help=VIEW_HELP),
 ) -> None:
     """Run a controller (idiotypic network or hand-designed) on a robot."""
     from ais_runtime.config import load_config
@@ -254,6 +256,12 @@ def run(
         check_video(video, speed)
     elif speed != 1.0:
         raise UserError(f"--speed {speed}: is --video's playback speed; give --video too")
+    view_target = viewer = None
+    if rerun is not None:
+        from seedtool.view import check_target, start_viewer
+
+        view_target = check_target(rerun)
+        viewer = start_viewer(view_target)  # one that cannot start is refused before the robot opens
     out, created = _out_folder(out)
     log_path, plot_path = out / LOG, out / PLOT
 
@@ -261,6 +269,7 @@ def run(
     odometer = Odometer()
     trajectory = _Trajectory()
     last = {"t": 0.0, "steps": 0}
+    view = None
     status = None
     failure: BaseException | None = None
     try:
@@ -270,6 +279,10 @@ def run(
         bot = calibrated(bot, ir_map)
     except BaseException:
         _unmake(out, created)  # a robot that cannot be opened leaves nothing behind
+        if viewer is not None:
+            from seedtool.view import release
+
+            release(viewer, hold=False)
         raise
     has_pose, has_poses = hasattr(bot, "pose"), hasattr(bot, "poses")
     what = controller.value + (f" ({ablation.value})" if controller is ControllerKind.ais else
@@ -288,6 +301,8 @@ def run(
         if introspect is not None:
             record |= introspect()
         log.write(_json_line(record, last["steps"]))  # a whole line at once: a crash loses no finished step
+        if view is not None:
+            view.step(record)
         last["steps"] += 1
         last["t"] = t
         if has_pose:
@@ -299,12 +314,18 @@ def run(
                          seeds=None if seed_path is None else str(seed_path),
                          config=None if config is None else str(config))
         write_atomic(out / HEADER, json.dumps(header))  # WriteFailed on a full disk: the robot stops first
+        if view_target is not None:
+            from seedtool.view import RunRecording
+
+            view = RunRecording(header, view_target, getattr(bot, "world", None), viewer)
         status = loop_run(bot, ctl, max_time=max_time, on_step=on_step)
     except BaseException as err:  # Ctrl-C, SIGTERM, a lost link, a full disk: the summary still follows
         failure = err
     finally:
         _stop(bot)  # the motors first: nothing before it can fail
         log.close()
+        if view is not None:
+            _close_view(view)
     if failure is not None:
         try:
             status = bot.status()  # the supervisor's view so far, where there is one (no I/O)
@@ -349,8 +370,20 @@ def run(
         _summary(result, status, what, as_json)
     except OSError as err:  # stdout on a full disk
         failure = failure or WriteFailed.of("stdout", err)
+    if viewer is not None:
+        from seedtool.view import release
+
+        release(viewer, hold=not isinstance(failure, KeyboardInterrupt))
     if failure is not None:
         raise failure
+
+
+def _close_view(view) -> None:
+    """End the Rerun recording; a failure is a note, never the end of the summary."""
+    try:
+        view.close()
+    except Exception as err:
+        print(f"seedtool run: the Rerun recording: {describe(err)}", file=sys.stderr)
 
 
 def _stop(bot) -> None:

@@ -1,0 +1,661 @@
+"""Runs, served robots and GA runs in the Rerun viewer (docs/view.md): a Rerun recording built from a run's
+header and its step records (`seeds.loop.step_record`, the lines of steps.jsonl), sent to a viewer that
+seedtool starts (`spawn`: the native viewer; `serve`: the web viewer on loopback) or written to a .rrd file.
+
+Everything is logged on the robot's own clock (the `sim_time` timeline, seconds, and `step`, the control
+step's index), from the record alone, so `seedtool replay RUN_DIR --rerun` makes the recording that
+`seedtool run --rerun` made of that run. Records are sent in columns, a batch at a time, which keeps
+logging within a few per cent of a run's time (bench/view.py).
+
+Rerun's anonymous usage reporting is off in every viewer seedtool starts: the viewer runs with
+XDG_CONFIG_HOME at a configuration of seedtool's own (under $XDG_CACHE_HOME/seedtool), in which
+Rerun's documented switch, `rerun analytics disable`, has been set; the user's own configuration is
+neither read nor changed.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import socket
+import subprocess
+import sys
+import time
+import urllib.parse
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from seeds.antigens import ANTIGEN_NAMES, N_ANTIGENS, Antigen
+from seeds.errors import UserError
+from seeds.files import reason
+from seeds.seedfile import ANTIBODIES_PER_ANTIGEN
+from seeds.vision import CAMERA_HEIGHT, CAMERA_WIDTH
+
+SDK_VERSION = "0.47"  # the rerun-sdk minor version this module is written for (the [view] extra pins it)
+INSTALL = "pip install 'seedtool[view]'"
+APPLICATION = "seedtool"
+TARGET_HELP = ("Also show the run in Rerun: spawn (the native viewer), serve (the web viewer on this machine) or "
+               "FILE.rrd (a recording to open later); needs the view extra (pip install 'seedtool[view]').")
+FLUSH_ROWS = 512  # our choice: steps sent in one batch at most ...
+FLUSH_S = 0.25  # ... and at least this often (wall seconds), so that a live viewer follows the run
+RECENT_S = 60.0  # our choice: the time-series views show the minute before the time cursor
+VIEWER_START_S = 20.0  # how long a viewer seedtool starts gets to listen
+TRAIL_RADIUS_M = 0.006
+LINE_M = 0.004  # walls, doors and rays, drawn this thick (metres)
+RECORDING_NAMESPACE = uuid.UUID("6f1b3c2e-8a51-4c7e-9d0b-5e2f7a9c1d34")  # our choice: recording ids from headers
+
+# Colours, RGB, as the films draw them (sim/video.py)
+ROBOT, DUMMY, TRAIL, ODOMETRY = (220, 30, 30), (95, 95, 95), (0, 150, 170), (235, 150, 0)
+FINISH, OPEN_DOOR, FOV, START = (40, 160, 60), (170, 170, 165), (150, 170, 230), (120, 120, 120)
+
+
+def _sdk():
+    """The rerun module, or one line saying what to install."""
+    try:
+        import rerun
+    except ImportError:
+        raise UserError(f"--rerun needs the Rerun SDK, which is not installed: {INSTALL}") from None
+    if not rerun.__version__.startswith(SDK_VERSION + "."):
+        raise UserError(f"--rerun: rerun-sdk {rerun.__version__} is installed; seedtool's view is written for "
+                        f"{SDK_VERSION}.x ({INSTALL})")
+    return rerun
+
+
+@dataclass(frozen=True)
+class Target:
+    """Where a recording goes: a viewer seedtool starts (`spawn`, `serve`) or a .rrd file."""
+
+    kind: str  # "spawn", "serve" or "file"
+    path: Path | None = None
+
+
+def check_target(text: str, option: str = "--rerun") -> Target:
+    """--rerun's value, checked before any work starts (the SDK too)."""
+    if text in ("spawn", "serve"):
+        target = Target(text)
+    else:
+        path = Path(text)
+        if path.suffix.lower() != ".rrd":
+            raise UserError(f"{option} {text}: expected spawn, serve or a FILE.rrd")
+        if not path.parent.is_dir():
+            raise UserError(f"{option} {text}: no folder {path.parent}")
+        if path.is_dir():
+            raise UserError(f"{option} {text}: is a folder")
+        target = Target("file", path)
+    _sdk()
+    return target
+
+
+# --- viewers seedtool starts ----------------------------------------------------------------------------
+
+
+def _cli() -> str:
+    """The rerun executable that came with the SDK."""
+    import rerun_cli
+
+    return str(Path(rerun_cli.__file__).parent / ("rerun.exe" if sys.platform.startswith("win") else "rerun"))
+
+
+def private_config() -> Path:
+    """seedtool's own XDG_CONFIG_HOME for the viewers it starts, with Rerun's analytics disabled in it (by
+    Rerun's own `rerun analytics disable`, run there once)."""
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "seedtool" / "rerun-config"
+    config = base / "rerun" / "analytics.json"
+    if not _disabled(config):
+        try:
+            base.mkdir(parents=True, exist_ok=True)
+            # CI set: the command itself queues no usage event (Rerun's analytics pipeline is off on CI)
+            subprocess.run([_cli(), "analytics", "disable"], env=_env(base) | {"CI": "1"}, stdin=subprocess.DEVNULL,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=VIEWER_START_S, check=False)
+        except (OSError, subprocess.SubprocessError) as err:
+            raise UserError(f"--rerun: cannot turn Rerun's usage reporting off in {base} ({reason(err)}); "
+                            "no viewer started") from None
+        if not _disabled(config):
+            raise UserError(f"--rerun: Rerun's usage reporting did not turn off in {config}; no viewer started")
+    return base
+
+
+def _disabled(config: Path) -> bool:
+    try:
+        return json.loads(config.read_text()).get("analytics_enabled") is False
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def _env(config_home: Path) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k != "FORCE_RERUN_ANALYTICS"}  # it would override the config
+    return env | {"XDG_CONFIG_HOME": str(config_home)}
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _listening(port: int) -> bool:
+    with socket.socket() as s:
+        s.settimeout(0.2)
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+class Viewer:
+    """A Rerun viewer seedtool started, with usage reporting off: `spawn` the native viewer (left running
+    when seedtool ends, as Rerun's own spawn does), `serve` the web viewer and its gRPC relay on loopback
+    (stopped by `stop`). `url` is where the recording goes; `web` where a browser looks (serve)."""
+
+    def __init__(self, kind: str) -> None:
+        self.kind = kind
+        self.grpc_port = _free_port()
+        args = [_cli(), "--bind", "127.0.0.1", "--port", str(self.grpc_port)]
+        self.web = None
+        if kind == "serve":
+            web_port = _free_port()
+            args += ["--serve-web", "--web-viewer-port", str(web_port)]
+            relay = f"rerun+http://127.0.0.1:{self.grpc_port}/proxy"
+            self.web = f"http://127.0.0.1:{web_port}/?url={urllib.parse.quote(relay, safe='')}"
+        else:
+            args += ["--expect-data-soon"]
+        self.url = f"rerun+http://127.0.0.1:{self.grpc_port}/proxy"
+        try:
+            self.process = subprocess.Popen(args, env=_env(private_config()), stdin=subprocess.DEVNULL,
+                                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                            start_new_session=True)
+        except OSError as err:
+            raise UserError(f"--rerun {kind}: cannot start the Rerun viewer ({reason(err)})") from None
+        ports = [self.grpc_port] + ([web_port] if kind == "serve" else [])
+        deadline = time.monotonic() + VIEWER_START_S
+        while not all(map(_listening, ports)):
+            if self.process.poll() is not None or time.monotonic() > deadline:
+                said = (self.process.stderr.read().decode(errors="replace") if self.process.poll() is not None
+                        else "")
+                self.stop()
+                last = said.strip().splitlines()[-1][:200] if said.strip() else "no answer"
+                raise UserError(f"--rerun {kind}: the Rerun viewer did not start ({last}); "
+                                + ("is there a display? try --rerun serve or FILE.rrd" if kind == "spawn" else
+                                   "try --rerun FILE.rrd"))
+            time.sleep(0.05)
+        self.process.stderr.close()  # the viewer's own log: not ours to show
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+
+
+def start_viewer(target: Target) -> Viewer | None:
+    """The viewer a spawn or serve target needs, started (None for a file), so that a viewer that cannot
+    start is refused before any work."""
+    if target.kind == "file":
+        return None
+    viewer = Viewer(target.kind)
+    if viewer.web:
+        print(f"seedtool: Rerun web viewer at {viewer.web}", file=sys.stderr, flush=True)
+    return viewer
+
+
+def open_stream(target: Target, viewer: Viewer | None, recording_id: str, blueprint, name: str):
+    """A RecordingStream to the target's file or viewer, with the blueprint as its default."""
+    rr = _sdk()
+    rec = rr.RecordingStream(APPLICATION, recording_id=recording_id, send_properties=False)
+    rec.set_log_time_enabled(False)
+    rec.set_log_tick_enabled(False)
+    if target.kind == "file":
+        try:
+            rec.save(target.path, default_blueprint=blueprint)
+        except Exception as err:  # the SDK's own error for a file it cannot create
+            raise UserError(f"--rerun {target.path}: cannot write ({err})") from None
+    else:
+        rec.connect_grpc(viewer.url, default_blueprint=blueprint)
+    rec.send_recording_name(name)
+    return rec
+
+
+def recording_id(header: dict) -> str:
+    """The recording's id, from the run's header: a run and its replay make the same recording."""
+    return str(uuid.uuid5(RECORDING_NAMESPACE, json.dumps(header, sort_keys=True)))
+
+
+def release(viewer: Viewer | None, hold: bool = True) -> None:
+    """The end of a command that started a viewer: a served web viewer stays up (with hold) until Ctrl-C or
+    SIGTERM, then stops; a spawned native viewer is the user's to close."""
+    if viewer is None or viewer.web is None:
+        return
+    try:
+        if hold:
+            print(f"seedtool: the recording stays at {viewer.web}; Ctrl-C ends it", file=sys.stderr, flush=True)
+            while viewer.process.poll() is None:
+                time.sleep(0.5)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        viewer.stop()
+
+
+# --- the map --------------------------------------------------------------------------------------------
+
+
+def _circle(centre, radius: float, n: int = 32) -> np.ndarray:
+    a = np.linspace(0, 2 * math.pi, n + 1)
+    return np.stack([centre[0] + radius * np.cos(a), centre[1] + radius * np.sin(a)], -1)
+
+
+def _closed(corners) -> np.ndarray:
+    c = np.asarray(corners, dtype=float)
+    return np.vstack([c, c[:1]])
+
+
+def _log_map(rec, rr, world) -> None:
+    """The world's fixed geometry, static, under world/map (y up: the `world` transform flips it for the view)."""
+    from sim.epuck import BODY_RADIUS
+
+    rec.log("world", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
+    rec.log("world/map/walls", rr.LineStrips2D([_closed(w.corners) for w in world.walls], radii=LINE_M,
+                                               colors=[w.colour for w in world.walls]), static=True)
+    if world.obstacles:
+        rec.log("world/map/obstacles", rr.LineStrips2D(
+            [_circle(o.center, o.radius) if o.shape == "cylinder" else _closed(o.corners) for o in world.obstacles],
+            radii=LINE_M, colors=[o.colour for o in world.obstacles]), static=True)
+    if world.markers:
+        rec.log("world/map/markers", rr.LineStrips2D([[m.seg.a, m.seg.b] for m in world.markers], radii=0.012,
+                                                     colors=[m.colour for m in world.markers]), static=True)
+    rec.log("world/map/finish", rr.LineStrips2D([[world.finish.a, world.finish.b]], radii=LINE_M, colors=[FINISH],
+                                                labels=["finish"]), static=True)
+    rec.log("world/map/start", rr.LineStrips2D([_circle(world.start[:2], BODY_RADIUS)], radii=LINE_M / 2,
+                                               colors=[START]), static=True)
+    rec.log("world/map/rooms", rr.Points2D([(r.area[0] + 0.05, r.area[3] - 0.08) for r in world.rooms], radii=0.0,
+                                           labels=[r.name for r in world.rooms], colors=[START]), static=True)
+
+
+def _door_columns(rr, world, closed: set[int]):
+    """The doors as one row: outlined while open, drawn thick in their colour once shut."""
+    return rr.LineStrips2D.columns(
+        strips=[_closed(d.corners) for d in world.doors],
+        radii=[3 * LINE_M if k in closed else LINE_M / 2 for k in range(len(world.doors))],
+        colors=[d.colour if k in closed else OPEN_DOOR for k, d in enumerate(world.doors)]).partition(
+        [len(world.doors)])
+
+
+# --- a run ------------------------------------------------------------------------------------------------
+
+
+def _antibody(i: int) -> str:
+    """Antibody i's name: its home antigen and place in the group (= its source robot), `a.k`."""
+    return "{}.{}".format(*divmod(i, ANTIBODIES_PER_ANTIGEN))
+
+
+def run_blueprint(header: dict):
+    """The shipped arrangement: the map (with the camera row and the IR below it) left, the network right,
+    the timeline below."""
+    import rerun.blueprint as rrb
+
+    recent = rrb.VisibleTimeRange("sim_time", start=rrb.TimeRangeBoundary.cursor_relative(seconds=-RECENT_S),
+                                  end=rrb.TimeRangeBoundary.cursor_relative())
+    so_far = rrb.VisibleTimeRange("sim_time", start=rrb.TimeRangeBoundary.infinite(),
+                                  end=rrb.TimeRangeBoundary.cursor_relative())
+    hidden = [rrb.EntityBehavior(visible=False)] if header.get("world") else []  # a supervisor pose: no odometry
+    the_map = rrb.Spatial2DView(name="map", origin="/world", overrides={
+        "/world/trail": so_far, "/world/odometry/trail": [so_far, *hidden], "/world/odometry/robot": hidden or None,
+    } if hidden else {"/world/trail": so_far, "/world/odometry/trail": so_far})
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                the_map,
+                rrb.Horizontal(rrb.Spatial2DView(name="camera", origin="/sensors/camera"),
+                               rrb.TimeSeriesView(name="IR", origin="/sensors/ir", time_ranges=recent),
+                               rrb.TimeSeriesView(name="wheels", origin="/robot/wheels", time_ranges=recent)),
+                row_shares=[3, 1]),
+            rrb.Vertical(
+                rrb.TimeSeriesView(name="concentration", origin="/network/concentration", time_ranges=recent),
+                rrb.TimeSeriesView(name="stimulation", origin="/network/stimulation", time_ranges=recent),
+                rrb.TimeSeriesView(name="antigen, antibody, reward, cycle", origin="/network",
+                                   contents=["/network/antigen", "/network/antibody", "/network/reward",
+                                             "/network/cycle"], time_ranges=recent),
+                rrb.Horizontal(rrb.TextDocumentView(name="network", origin="/network/state"),
+                               rrb.TextLogView(name="events", origin="/events")),
+                row_shares=[2, 2, 2, 3]),
+            column_shares=[3, 2]),
+        rrb.TimePanel(state="expanded", timeline="sim_time"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+    )
+
+
+def run_title(header: dict) -> str:
+    world = (header.get("world") or {}).get("name", "no world")
+    what = str(header.get("controller", "?")) + (f" ({header.get('ablation')})" if header.get("controller") == "ais"
+                                                 else "")
+    return f"{world} | {what} | seed {header.get('seed', '?')} | {header.get('robot', '?')}"
+
+
+class RunRecording:
+    """A run in Rerun: the header's world as the map, then `step(record)` for every step record in order,
+    `close()` at the end. Records are sent in batches (FLUSH_ROWS, FLUSH_S)."""
+
+    def __init__(self, header: dict, target: Target, world=None, viewer: Viewer | None = None) -> None:
+        self.rr = rr = _sdk()
+        self.header, self.world, self.viewer = header, world, viewer
+        self.rec = open_stream(target, viewer, recording_id(header), run_blueprint(header), run_title(header))
+        self._pending: list[dict] = []
+        self._sent_at = time.monotonic()
+        self._steps = 0
+        self._closed: set[int] = set()
+        self._last = {"doors": 0, "collisions": 0, "stalls": 0}
+        self._odometry_frame = False
+        rec = self.rec
+        rec.log("sensors/ir", rr.SeriesLines(names=[f"ps{i}" for i in range(8)]), static=True)
+        rec.log("robot/wheels", rr.SeriesLines(names=["left", "right"], colors=[(30, 110, 220), (220, 120, 30)]),
+                static=True)
+        rec.log("sensors/camera", rr.Image.from_fields(format=rr.components.ImageFormat(
+            width=CAMERA_WIDTH, height=CAMERA_HEIGHT, color_model="RGB", channel_datatype="U8")), static=True)
+        rec.log("network/antigen", rr.SeriesPoints(names="antigen (Table 1 code)", marker_sizes=1.5), static=True)
+        rec.log("network/antibody", rr.SeriesPoints(names="acting antibody a*5+k", marker_sizes=1.5), static=True)
+        if world is not None:
+            _log_map(rec, rr, world)
+
+    def step(self, record: dict) -> None:
+        self._pending.append(record)
+        if len(self._pending) >= FLUSH_ROWS or time.monotonic() - self._sent_at >= FLUSH_S:
+            self.flush()
+
+    def close(self) -> None:
+        """Send what is pending and end the stream (the file complete, the viewer's data all sent)."""
+        try:
+            self.flush()
+        finally:
+            self.rec.flush()
+            self.rec.disconnect()
+
+    def flush(self) -> None:
+        records, self._pending = self._pending, []
+        self._sent_at = time.monotonic()
+        if records:
+            self._send(records)
+
+    # --- columns ---
+
+    def _send(self, records: list[dict]) -> None:
+        rr, rec = self.rr, self.rec
+        n = len(records)
+        t = np.array([r["t"] for r in records], dtype=float)
+        steps = np.arange(self._steps, self._steps + n)
+        self._steps += n
+
+        def send(entity: str, rows, columns) -> None:
+            rows = np.asarray(rows, dtype=int)
+            if len(rows):
+                rec.send_columns(entity, indexes=[rr.TimeColumn("sim_time", duration=t[rows]),
+                                                  rr.TimeColumn("step", sequence=steps[rows])], columns=columns)
+
+        every = np.arange(n)
+        send("network/antigen", every, rr.Scalars.columns(scalars=[r["antigen"] for r in records]))
+        send("robot/wheels", every, rr.Scalars.columns(scalars=[(r["left"], r["right"]) for r in records]))
+        with_prox = [k for k, r in enumerate(records) if r.get("prox")]
+        send("sensors/ir", with_prox, rr.Scalars.columns(scalars=[records[k]["prox"] for k in with_prox]))
+        framed = [k for k, r in enumerate(records) if r.get("camera")]
+        send("sensors/camera", framed, rr.Image.columns(
+            buffer=[np.frombuffer(bytes.fromhex(records[k]["camera"]), np.uint8) for k in framed]))
+        from sim.video import blob_columns
+
+        blobs = [blob_columns(r["marker"]) for r in records if r.get("marker")]
+        send("sensors/camera/blob", every, rr.Boxes2D.columns(
+            centers=[((a + b) / 2, CAMERA_HEIGHT / 2) for a, b in blobs],
+            half_sizes=[((b - a) / 2, CAMERA_HEIGHT / 2) for a, b in blobs]).partition(
+            [int(bool(r.get("marker"))) for r in records]))
+        self._send_poses(records, send)
+        self._send_supervisor(records, send)
+        self._send_network(records, send)
+
+    def _send_poses(self, records: list[dict], send) -> None:
+        rr, rec = self.rr, self.rec
+        from sim.epuck import BODY_RADIUS
+        from sim.video import blob_ray, camera_rays, ir_colours, ir_rays
+
+        posed = [k for k, r in enumerate(records) if "pose" in r]
+        if posed:
+            poses = np.array([records[k]["pose"] for k in posed], dtype=float)
+            xy = poses[:, :2]
+            send("world/robot", posed, rr.Points2D.columns(positions=xy, radii=[BODY_RADIUS] * len(posed),
+                                                           colors=[ROBOT] * len(posed)))
+            send("world/robot/heading", posed, rr.Arrows2D.columns(
+                origins=xy, vectors=BODY_RADIUS * np.stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])], -1)))
+            send("world/trail", posed, rr.Points2D.columns(positions=xy, radii=[TRAIL_RADIUS_M] * len(posed),
+                                                           colors=[TRAIL] * len(posed)))
+            rayed = [j for j, k in enumerate(posed) if records[k].get("prox")]
+            if rayed:
+                rays = ir_rays(poses[rayed]).reshape(-1, 2, 2)
+                colours = ir_colours([records[posed[j]]["prox"] for j in rayed]).reshape(-1, 3)
+                send("world/robot/ir", [posed[j] for j in rayed], rr.LineStrips2D.columns(
+                    strips=rays, colors=colours, radii=[LINE_M / 2] * len(rays)).partition([8] * len(rayed)))
+            cams = camera_rays(poses)
+            strips, counts = [], []
+            for j, k in enumerate(posed):
+                origin, left, right = cams[j]
+                strips += [[origin, left], [origin, right]]
+                marker = records[k].get("marker")
+                if marker is not None and self.world is not None:
+                    end, _ = blob_ray(self.world, records[k]["pose"], marker)
+                    strips.append([origin, end])
+                counts.append(len(strips) - sum(counts))
+            send("world/robot/camera", posed, rr.LineStrips2D.columns(
+                strips=strips, colors=[FOV] * len(strips), radii=[LINE_M / 4] * len(strips)).partition(counts))
+            dummied = [k for k in posed if records[k].get("dummies")]
+            if dummied:
+                dummies = [d[:2] for k in dummied for d in records[k]["dummies"]]
+                send("world/dummies", dummied, rr.Points2D.columns(
+                    positions=dummies, radii=[BODY_RADIUS] * len(dummies), colors=[DUMMY] * len(dummies)).partition(
+                    [len(records[k]["dummies"]) for k in dummied]))
+        if self.world is not None and self.world.doors:  # all open at the first step, then each time one shuts
+            from sim.video import doors_closing
+
+            if self._steps == len(records):  # the first batch
+                send("world/doors", [0], _door_columns(rr, self.world, self._closed))
+            for k in posed:
+                if shut := doors_closing(self.world, self._closed, records[k]):
+                    self._closed.update(shut)
+                    send("world/doors", [k], _door_columns(rr, self.world, self._closed))
+        odo = [k for k, r in enumerate(records) if r.get("odometry_pose") is not None]
+        if odo:
+            if not self._odometry_frame:  # dead reckoning starts at the first step's pose (none: the origin)
+                self._odometry_frame = True
+                x, y, h = records[0].get("pose") or (0.0, 0.0, 0.0)
+                rec.log("world/odometry", rr.Transform3D(translation=[x, y, 0.0], rotation=rr.RotationAxisAngle(
+                    axis=[0, 0, 1], radians=h)), static=True)
+            xy = np.array([records[k]["odometry_pose"][:2] for k in odo], dtype=float)
+            send("world/odometry/robot", odo, rr.Points2D.columns(positions=xy, radii=[BODY_RADIUS] * len(odo),
+                                                                  colors=[ODOMETRY] * len(odo)))
+            send("world/odometry/trail", odo, rr.Points2D.columns(positions=xy, radii=[TRAIL_RADIUS_M] * len(odo),
+                                                                  colors=[ODOMETRY] * len(odo)))
+
+    def _send_supervisor(self, records: list[dict], send) -> None:
+        rr = self.rr
+        events = []
+        for key in ("doors", "collisions", "stalls"):
+            rows = [k for k, r in enumerate(records) if key in r]
+            if not rows:
+                continue
+            send(f"supervisor/{key}", rows, rr.Scalars.columns(scalars=[records[k][key] for k in rows]))
+            for k in rows:
+                count = records[k][key]
+                if count > self._last[key]:
+                    events.append((k, f"{key[:-1]} {count}" if key != "doors" else f"door {count} passed",
+                                   "INFO" if key == "doors" else "WARN"))
+                self._last[key] = count
+        for k, r in enumerate(records):
+            if r.get("event"):
+                events.append((k, f"network: {r['event']}", "WARN"))
+        at: dict[int, list[tuple[str, str]]] = {}  # one line a step: a viewer's table keeps one row per time
+        for k, text, level in events:
+            at.setdefault(k, []).append((text, level))
+        rows = sorted(at)
+        if rows:
+            send("events", rows, rr.TextLog.columns(
+                text=["; ".join(text for text, _ in at[k]) for k in rows],
+                level=["WARN" if any(level == "WARN" for _, level in at[k]) else "INFO" for k in rows]))
+
+    def _send_network(self, records: list[dict], send) -> None:
+        rr = self.rr
+        from sim.video import behaviour_text
+
+        net = [k for k, r in enumerate(records) if "chosen" in r]
+        send("network/antibody", net, rr.Scalars.columns(
+            scalars=[records[k]["chosen"][0] * ANTIBODIES_PER_ANTIGEN + records[k]["chosen"][1] for k in net]))
+        rewarded = [k for k, r in enumerate(records) if r.get("reward") is not None]
+        send("network/reward", rewarded, rr.Scalars.columns(scalars=[records[k]["reward"] for k in rewarded]))
+        cycled = [k for k, r in enumerate(records) if "cycle" in r]
+        send("network/cycle", cycled, rr.Scalars.columns(scalars=[records[k]["cycle"] for k in cycled]))
+        series: dict[tuple[str, int], tuple[list[int], list[float]]] = {}
+        for k in net:
+            r = records[k]
+            for what in ("concentration", "stimulation"):
+                for i, v in zip(r["candidates"], r.get(what, ())):
+                    rows, values = series.setdefault((what, i), ([], []))
+                    rows.append(k)
+                    values.append(v)
+        for (what, i), (rows, values) in sorted(series.items()):
+            send(f"network/{what}/{_antibody(i)}", rows, rr.Scalars.columns(scalars=values))
+        send("network/state", np.arange(len(records)), rr.TextDocument.columns(
+            text=[_state_text(r, behaviour_text) for r in records], media_type=["text/markdown"] * len(records)))
+
+
+def _state_text(r: dict, behaviour_text) -> str:
+    """The step at the time cursor, as markdown: the antigen, the acting antibody and its source robot,
+    the reward, and the candidates."""
+    antigen = Antigen(r["antigen"])
+    lines = [f"**t {r['t']:.1f} s**, antigen **{int(antigen)}** {ANTIGEN_NAMES[antigen]}", ""]
+    if "chosen" in r:
+        a, k = r["chosen"]
+        lines.append(f"antibody **{a}.{k}** (group {a}, source robot {k}): {behaviour_text(r['behaviour'])}")
+    else:
+        lines.append(f"{r.get('controller', 'no network')}: wheels L {r['left']:+.0f} R {r['right']:+.0f}")
+    if r.get("reward") is not None or r.get("event"):
+        lines.append(f"reward {r.get('reward')}" + (f", **{r['event']}**" if r.get("event") else ""))
+    if "candidates" in r:
+        lines += ["", "| antibody | concentration | stimulation | activation |", "|---|---|---|---|"]
+        stim = r.get("stimulation", [math.nan] * len(r["candidates"]))
+        for i, c, s, act in zip(r["candidates"], r["concentration"], stim, r["activation"]):
+            lines.append(f"| {_antibody(i)} | {c:.4g} | {s:.4g} | {act:.4g} |")
+    return "\n".join(lines)
+
+
+def replay_recording(run_dir: Path, target: Target) -> dict:
+    """`seedtool replay RUN_DIR --rerun TARGET`: the run's recording from its directory alone."""
+    from seedtool.replay import LOG, header_world, read_header, read_log
+
+    header = read_header(run_dir)
+    world = header_world(header, run_dir) if header.get("world") is not None else None
+    viewer = start_viewer(target)
+    began = time.perf_counter()
+    recording = RunRecording(header, target, world, viewer)
+    steps = 0
+    try:
+        for record in read_log(run_dir / LOG):
+            recording.step(record)
+            steps += 1
+    finally:
+        recording.close()
+    return {"rerun": str(target.path) if target.kind == "file" else target.kind, "steps": steps,
+            "seconds": round(time.perf_counter() - began, 3), "viewer": recording.viewer}
+
+
+def types_per_antigen(genomes) -> np.ndarray:
+    """Counts of behaviour types (Table 2) per antigen over every robot's genome: N_ANTIGENS x 6."""
+    from seeds.behaviours import BehaviourType
+
+    counts = np.zeros((N_ANTIGENS, len(BehaviourType)), dtype=np.int64)
+    for genome in genomes:
+        for a, b in enumerate(genome):
+            if b is not None:
+                counts[a, int(b.T)] += 1
+    return counts
+
+
+# --- a GA run ---------------------------------------------------------------------------------------------
+
+
+def evolve_blueprint():
+    """A GA run: the map with the best robot's path left; the generation's numbers right; generations below."""
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(rrb.Spatial2DView(name="the best robot's episode", origin="/world"),
+                         rrb.TextDocumentView(name="generation", origin="/ga/state"), row_shares=[3, 1]),
+            rrb.Vertical(
+                rrb.TimeSeriesView(name="t_n, c_n, f_n", origin="/ga/means"),
+                rrb.BarChartView(name="relative fitness mu, every robot", origin="/ga/robots/mu"),
+                rrb.Horizontal(rrb.BarChartView(name="t_i", origin="/ga/robots/t"),
+                               rrb.BarChartView(name="c_i", origin="/ga/robots/c")),
+                rrb.TensorView(name="behaviour types (Table 2) per antigen (Table 1)", origin="/ga/types")),
+            column_shares=[3, 2]),
+        rrb.TimePanel(state="expanded", timeline="generation"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+    )
+
+
+class EvolveRecording:
+    """A GA run in Rerun, a generation at a time on the `generation` timeline: t_n, c_n and f_n; every robot's
+    mu, t_i and c_i (population by population); the best robot's episode on the map (its first episode,
+    re-run here from its seed key: the same episode the GA evaluated); and the behaviour types per antigen
+    over the population. Use as ga.run.evolve's on_generation."""
+
+    def __init__(self, target: Target, run_id: str, title: str, viewer: Viewer | None = None) -> None:
+        self.rr = _sdk()
+        self.viewer = viewer
+        self.rec = open_stream(target, viewer, str(uuid.uuid5(RECORDING_NAMESPACE, run_id)), evolve_blueprint(),
+                               title)
+        self._robot = None
+
+    def __call__(self, config, gen, record: dict, tasks) -> None:
+        rr, rec = self.rr, self.rec
+        from ga.evaluate import episode, episode_key
+        from ga.population import genome_from_plain
+        from seeds.behaviours import BehaviourType
+
+        if self._robot is None:
+            from sim.robot import SimRobot
+            from sim.world import load_world
+
+            self._robot = SimRobot(config.world, seed=0, engine=config.engine)
+            _log_map(rec, rr, load_world(config.world))
+        rec.set_time("generation", sequence=gen.n)
+        rec.log("ga/means", rr.Scalars([record["t_n"], record["c_n"], record["f_n"]]))
+        rec.log("ga/means", rr.SeriesLines(names=["t_n", "c_n", "f_n"]), static=True)
+        rec.log("ga/robots/mu", rr.BarChart(np.concatenate([gen.mu(p) for p in range(len(gen.t))])))
+        rec.log("ga/robots/t", rr.BarChart(np.concatenate(gen.t)))
+        rec.log("ga/robots/c", rr.BarChart(np.concatenate(gen.c).astype(float)))
+        rec.log("ga/types", rr.Tensor(types_per_antigen(g for pop in gen.genomes for g in pop),
+                                      dim_names=["antigen", "type"]))
+        rec.log("ga/types", rr.TextDocument(" ".join(f"{int(b)} {b.name}" for b in BehaviourType)), static=True)
+        p, i = gen.ranked()[0]
+        task = tasks[p * len(gen.t[p]) + i]
+        path = []
+        status, _ = episode(self._robot, genome_from_plain(task.genome), None, episode_key(task.key, 0, task.crn),
+                            task.collision_rule, on_step=lambda t, sensed, speeds: path.append(self._robot.pose[:2]))
+        rec.log("world/best", rr.LineStrips2D([np.array(path)], radii=TRAIL_RADIUS_M / 2, colors=[TRAIL]))
+        rec.log("world/best/end", rr.Points2D([path[-1]], radii=0.037, colors=[ROBOT]))
+        criterion = record["criterion"]
+        rec.log("ga/state", rr.TextDocument(
+            f"**generation {gen.n}**: t_n {record['t_n']:.1f}, c_n {record['c_n']:.1f}, f_n {record['f_n']:.1f}; "
+            + (f"criterion {criterion} met" if criterion else f"closest {record['closest']} ({record['closest_note']})")
+            + f"\n\nbest robot: population {p}, robot {i}: t_i {gen.t[p][i]:.1f}, c_i {gen.c[p][i]:g}; its episode "
+            f"{'1 of ' + str(task.repeats) if task.repeats > 1 else ''} re-run here: {status.time_s:.1f} s, "
+            f"{status.collisions} collisions, {'completed' if status.completed else 'not completed'}",
+            media_type="text/markdown"))
+
+    def close(self) -> None:
+        try:
+            self.rec.flush()
+            self.rec.disconnect()
+        finally:
+            if self._robot is not None:
+                self._robot.close()
