@@ -37,7 +37,8 @@ ARGS = ["--scheme", "single-5", "--generations", "2", "--seed", "3", "--reeval",
 def _evolve(world, out, workers, **kw):
     kw = {"scheme": "single-5", "seed": 3, "generations": 2, "criteria": None, "resume": None, "quiet": True,
           "scheduler": None, "collision_rule": None, "eval_repeats": None, "crn": None, "mutation": None,
-          "reeval": None if kw.get("resume") else 2, "engine": None if kw.get("resume") else "compiled"} | kw
+          "reeval": None if kw.get("resume") else 2, "engine": None if kw.get("resume") else "compiled",
+          "rerun": None} | kw
     evolve(world=None if world is None else str(world), workers=workers, out=out, **kw)
 
 
