@@ -1,5 +1,5 @@
-"""`seedtool replay`: film a run from its directory (run.json and steps.jsonl), with no re-simulation
-(docs/video.md). `seedtool run --video` films its own run the same way once the robot is closed."""
+"""`seedtool replay`: a run's directory (run.json and steps.jsonl) into the sinks `seedtool run` feeds
+live (seedtool/sinks.py), with no re-simulation: a film (docs/video.md). Also the run directory's reader."""
 
 from __future__ import annotations
 
@@ -7,7 +7,6 @@ import json
 import math
 import os
 import stat
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -18,7 +17,8 @@ from seeds.errors import UserError
 from seeds.files import FileRefused, load_json, parse_json, reason, show
 from seeds.vision import CAMERA_HEIGHT, CAMERA_WIDTH
 
-HEADER, LOG = "run.json", "steps.jsonl"
+from seedtool.sinks import HEADER, LOG, Film, Stream, feed
+
 MAX_HEADER_BYTES = 512 * 1024  # run.json holds the world file (at most 256 KiB, sim/world.py MAX_BYTES) and a few fields
 MAX_LINE_BYTES = 64 * 1024  # a step record is about 500 bytes
 CAMERA_BYTES = CAMERA_HEIGHT * CAMERA_WIDTH * 3  # a step's camera frame, RGB
@@ -163,7 +163,8 @@ def read_log(path: Path) -> Iterator[dict]:
             yield _checked(record, where)
 
 
-def _title(header: dict) -> str:
+def title(header: dict) -> str:
+    """A film's title line: the world, the controller, the seed and the robot of the run."""
     what = str(header.get("controller", "?"))
     if header.get("controller") == "ais":
         what += f" ({header.get('ablation', '?')})"
@@ -173,46 +174,10 @@ def _title(header: dict) -> str:
 
 def film(run_dir: Path, video: Path, speed: float) -> dict:
     """Film the run in run_dir to `video` at `speed` times real time: what was written, as a dict."""
-    from sim.video import Film, playback, write_video
-
     header = read_header(run_dir)
-    world = header_world(header, run_dir)
-    k, fps = playback(speed, float(header["period_s"]))
-    camera = Film(world, _title(header))
-    seen = {"steps": 0, "filmed": 0, "t": 0.0}
-
-    def frames():
-        for record in read_log(run_dir / LOG):
-            seen["steps"] += 1
-            if "pose" not in record:
-                continue
-            draw = seen["filmed"] % k == 0
-            seen["filmed"] += 1
-            seen["t"] = record["t"]
-            frame = camera.frame(record, draw)
-            if frame is not None:
-                yield frame
-
-    began = time.perf_counter()
-    try:
-        path, frames_written = write_video(video, frames(), fps)
-    except ValueError:  # no frame at all
-        if seen["steps"] == 0:
-            raise UserError(f"{run_dir / LOG}: no steps to film") from None
-        raise UserError(f"{run_dir / LOG}: no step has a pose (a real robot's run logs none); nothing to film") \
-            from None
-    except OSError as err:
-        raise UserError(f"--video {video}: cannot write ({reason(err)})") from None
-    seconds = time.perf_counter() - began
-    unposed = seen["steps"] - seen["filmed"]
-    if unposed:
-        print(f"seedtool: {unposed} of {seen['steps']} steps have no pose and are not filmed", file=sys.stderr)
-    if path != video:
-        print(f"seedtool: no MP4 codec here; wrote an animated GIF, {path}", file=sys.stderr)
-    simulated = seen["t"] + float(header["period_s"])
-    return {"video": str(path), "frames": frames_written, "steps": seen["steps"], "every": k, "fps": round(fps, 4),
-            "speed": speed, "duration_s": round(frames_written / fps, 3), "bytes": path.stat().st_size,
-            "encode_s": round(seconds, 3), "encode_s_per_sim_min": round(60 * seconds / simulated, 3)}
+    camera = Film(video, speed, run_dir, essential=True)
+    feed(Stream([camera], "seedtool replay"), header, read_log(run_dir / LOG))
+    return camera.info
 
 
 def replay(
@@ -228,33 +193,36 @@ def replay(
     and the controller's choices; or show it in Rerun."""
     if not run_dir.is_dir():
         raise UserError(f"{run_dir}: not a folder")
-    target = None
+    view = None
     if rerun is not None:
-        from seedtool.view import check_target
+        from seedtool.view import RerunView, check_target
 
-        target = check_target(rerun)
+        view = RerunView(check_target(rerun), run_dir=run_dir, essential=True)
         if speed != 1.0 and video is None:
             raise UserError(f"--speed {speed}: is --video's playback speed; give --video too")
-    if video is None and target is None:
+    if video is None and view is None:
         video = run_dir / "run.mp4"
+    camera = None
     if video is not None:
         check_video(video, speed)
-    info = film(run_dir, video, speed) if video is not None else None
-    shown = None
-    if target is not None:
-        from seedtool.view import release, replay_recording
-
-        shown = replay_recording(run_dir, target)
-        viewer = shown.pop("viewer")
+        camera = Film(video, speed, run_dir, essential=True)
+    header = read_header(run_dir)
+    began = time.perf_counter()
+    feed(Stream([s for s in (camera, view) if s is not None], "seedtool replay"), header, read_log(run_dir / LOG))
+    info = {} if camera is None else dict(camera.info)
+    if view is not None:
+        info |= {"rerun": view.shown, "steps": view.steps, "seconds": round(time.perf_counter() - began, 3)}
     if as_json:
-        typer.echo(json.dumps(info if shown is None else shown if info is None else info | shown))
+        typer.echo(json.dumps(info))
     else:
-        if info is not None:
+        if camera is not None:
             typer.echo(f"{info['video']}: {info['frames']} frames ({info['duration_s']:.1f} s at {info['fps']:g} fps, "
                        f"{info['speed']:g}x real time) of {info['steps']} steps, {info['bytes'] / 1e6:.2f} MB, "
                        f"encoded in {info['encode_s']:.1f} s ({info['encode_s_per_sim_min']:.2f} s per simulated "
                        "minute)")
-        if shown is not None:
-            typer.echo(f"{shown['rerun']}: {shown['steps']} steps in Rerun, sent in {shown['seconds']:.1f} s")
-    if shown is not None:
-        release(viewer)
+        if view is not None:
+            typer.echo(f"{view.shown}: {view.steps} steps in Rerun, sent in {info['seconds']:.1f} s")
+    if view is not None:
+        from seedtool.view import release
+
+        release(view.viewer)

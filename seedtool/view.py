@@ -34,6 +34,7 @@ from seeds.errors import UserError
 from seeds.files import reason
 from seeds.seedfile import ANTIBODIES_PER_ANTIGEN
 from seeds.vision import CAMERA_HEIGHT, CAMERA_WIDTH
+from seedtool.sinks import Sink
 
 SDK_VERSION = "0.47"  # the rerun-sdk minor version this module is written for (the [view] extra pins it)
 INSTALL = "pip install 'seedtool[view]'"
@@ -336,21 +337,39 @@ def run_title(header: dict) -> str:
     return f"{world} | {what} | seed {header.get('seed', '?')} | {header.get('robot', '?')}"
 
 
-class RunRecording:
-    """A run in Rerun: the header's world as the map, then `step(record)` for every step record in order,
-    `close()` at the end. Records are sent in batches (FLUSH_ROWS, FLUSH_S)."""
+class RerunView(Sink):
+    """A run in Rerun, as a sink of its step stream (seedtool/sinks.py): started with the run's header (its
+    world is the map), then every step record in order, closed at the end. Records are sent in batches
+    (FLUSH_ROWS, FLUSH_S). A spawn or serve target's viewer is started with the stream (`viewer`)."""
 
-    def __init__(self, header: dict, target: Target, world=None, viewer: Viewer | None = None) -> None:
+    what = "Rerun view"
+
+    def __init__(self, target: Target, world=None, run_dir: Path | None = None, essential: bool = False) -> None:
+        """world: the run's World (default: the header's, read against run_dir for its messages);
+        essential: a failure ends the command (replay's, where the view is what was asked for)."""
+        self.target, self.world, self.run_dir, self.essential = target, world, run_dir, essential
+        self.shown = str(target.path) if target.kind == "file" else target.kind
+        self.viewer: Viewer | None = None
+        self.rec = None
+        self.steps = 0
+
+    def start(self, header: dict) -> None:
+        """Start the viewer of a spawn or serve target (a viewer that cannot start drops this sink, with a
+        line saying why) and send the map."""
         self.rr = rr = _sdk()
-        self.header, self.world, self.viewer = header, world, viewer
-        self.rec = open_stream(target, viewer, recording_id(header), run_blueprint(header), run_title(header))
+        self.viewer = start_viewer(self.target)
+        if self.world is None and header.get("world") is not None:
+            from seedtool.replay import header_world
+
+            self.world = header_world(header, self.run_dir or Path("."))
+        self.rec = rec = open_stream(self.target, self.viewer, recording_id(header), run_blueprint(header),
+                                     run_title(header))
         self._pending: list[dict] = []
         self._sent_at = time.monotonic()
-        self._steps = 0
+        self._sent = 0
         self._closed: set[int] = set()
         self._last = {"doors": 0, "collisions": 0, "stalls": 0}
         self._odometry_frame = False
-        rec = self.rec
         rec.log("sensors/ir", rr.SeriesLines(names=[f"ps{i}" for i in range(8)]), static=True)
         rec.log("robot/wheels", rr.SeriesLines(names=["left", "right"], colors=[(30, 110, 220), (220, 120, 30)]),
                 static=True)
@@ -358,21 +377,29 @@ class RunRecording:
             width=CAMERA_WIDTH, height=CAMERA_HEIGHT, color_model="RGB", channel_datatype="U8")), static=True)
         rec.log("network/antigen", rr.SeriesPoints(names="antigen (Table 1 code)", marker_sizes=1.5), static=True)
         rec.log("network/antibody", rr.SeriesPoints(names="acting antibody a*5+k", marker_sizes=1.5), static=True)
-        if world is not None:
-            _log_map(rec, rr, world)
+        if self.world is not None:
+            _log_map(rec, rr, self.world)
 
     def step(self, record: dict) -> None:
         self._pending.append(record)
+        self.steps += 1
         if len(self._pending) >= FLUSH_ROWS or time.monotonic() - self._sent_at >= FLUSH_S:
             self.flush()
 
-    def close(self) -> None:
+    def close(self, summary: dict | None) -> dict:
         """Send what is pending and end the stream (the file complete, the viewer's data all sent)."""
         try:
             self.flush()
         finally:
-            self.rec.flush()
-            self.rec.disconnect()
+            self.discard()
+        return {"rerun": self.shown}
+
+    def discard(self) -> None:
+        """End the stream with what was sent (a recording is useful however far it got)."""
+        if self.rec is not None:
+            rec, self.rec = self.rec, None
+            rec.flush()
+            rec.disconnect()
 
     def flush(self) -> None:
         records, self._pending = self._pending, []
@@ -386,8 +413,8 @@ class RunRecording:
         rr, rec = self.rr, self.rec
         n = len(records)
         t = np.array([r["t"] for r in records], dtype=float)
-        steps = np.arange(self._steps, self._steps + n)
-        self._steps += n
+        steps = np.arange(self._sent, self._sent + n)
+        self._sent += n
 
         def send(entity: str, rows, columns) -> None:
             rows = np.asarray(rows, dtype=int)
@@ -456,7 +483,7 @@ class RunRecording:
         if self.world is not None and self.world.doors:  # all open at the first step, then each time one shuts
             from sim.video import doors_closing
 
-            if self._steps == len(records):  # the first batch
+            if self._sent == len(records):  # the first batch sent
                 send("world/doors", [0], _door_columns(rr, self.world, self._closed))
             for k in posed:
                 if shut := doors_closing(self.world, self._closed, records[k]):
@@ -544,26 +571,6 @@ def _state_text(r: dict, behaviour_text) -> str:
         for i, c, s, act in zip(r["candidates"], r["concentration"], stim, r["activation"]):
             lines.append(f"| {_antibody(i)} | {c:.4g} | {s:.4g} | {act:.4g} |")
     return "\n".join(lines)
-
-
-def replay_recording(run_dir: Path, target: Target) -> dict:
-    """`seedtool replay RUN_DIR --rerun TARGET`: the run's recording from its directory alone."""
-    from seedtool.replay import LOG, header_world, read_header, read_log
-
-    header = read_header(run_dir)
-    world = header_world(header, run_dir) if header.get("world") is not None else None
-    viewer = start_viewer(target)
-    began = time.perf_counter()
-    recording = RunRecording(header, target, world, viewer)
-    steps = 0
-    try:
-        for record in read_log(run_dir / LOG):
-            recording.step(record)
-            steps += 1
-    finally:
-        recording.close()
-    return {"rerun": str(target.path) if target.kind == "file" else target.kind, "steps": steps,
-            "seconds": round(time.perf_counter() - began, 3), "viewer": recording.viewer}
 
 
 def types_per_antigen(genomes) -> np.ndarray:
