@@ -36,12 +36,16 @@ class Senses:
         obs = robot.read()
         marker, camera = False, None
         if max(obs.prox) < OBSTACLE_THRESHOLD and obs.t - self._last_frame >= CAMERA_PERIOD_S - _CLOCK_SLACK:
-            frame = robot.look()
-            marker = find_marker(frame)
-            if frame.shape == (CAMERA_HEIGHT, CAMERA_WIDTH, 3):  # the paper's view, which every Robot gives
-                camera = frame.tobytes()
+            marker, camera = seen(robot.look())
             self._last_frame = obs.t
         return obs, self.perception.update(obs.prox, marker, obs.odometry, camera)
+
+
+def seen(frame) -> tuple:
+    """(the marker found in a camera frame or None, the frame's bytes for the log when it is of the paper's
+    size, which every Robot gives, else None)."""
+    camera = frame.tobytes() if frame.shape == (CAMERA_HEIGHT, CAMERA_WIDTH, 3) else None
+    return find_marker(frame), camera
 
 
 def run(
@@ -67,16 +71,20 @@ def run(
             return status
 
 
-def step_record(t: float, sensed: Sensed, speeds, poses=None, status: Status | None = None) -> dict:
+def step_record(t: float, sensed: Sensed, speeds, poses=None, status: Status | None = None,
+                odometer=None) -> dict:
     """The step record `seedtool run` logs (a line of steps.jsonl) and a frame is drawn from: the time,
-    the antigen, the wheels, the odometry (the reading's wheel steps, or None; `seedtool run` fills in
-    odometry_pose), the IR, the marker (x, size) as sensed and the camera frame when one was read this
+    the antigen, the wheels, the odometry (the reading's wheel steps, or None) and, with an odometer
+    (seeds.odometry.Odometer, one per run), the pose they integrate to (odometry_pose, else None), the
+    IR, the marker (x, size) as sensed and the camera frame when one was read this
     period (hex, RGB row by row); with poses (the mission robot's first, then its dummies'), where the
     robots were; with a supervisor's status, its doors, collisions and stalls."""
     marker = sensed.marker
     odometry = sensed.odometry
     record = {"t": round(t, 3), "antigen": int(sensed.antigen), "left": speeds[0], "right": speeds[1],
-              "odometry": None if odometry is None else list(odometry), "odometry_pose": None,
+              "odometry": None if odometry is None else list(odometry),
+              "odometry_pose": None if odometry is None or odometer is None else
+              [round(v, 4) for v in odometer.update(odometry)],
               "prox": list(sensed.prox),
               "marker": None if marker is None else [round(marker.x, 4), round(marker.size, 4)],
               "camera": None if sensed.camera is None else sensed.camera.hex()}

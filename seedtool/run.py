@@ -228,9 +228,7 @@ def run(
 
     def on_step(t, sensed, speeds):
         poses = (bot.poses if has_poses else (bot.pose,)) if has_pose else None
-        record = step_record(t, sensed, speeds, poses, bot.status())
-        if sensed.odometry is not None:
-            record["odometry_pose"] = [round(v, 4) for v in odometer.update(sensed.odometry)]
+        record = step_record(t, sensed, speeds, poses, bot.status(), odometer)
         if introspect is not None:
             record |= introspect()
         stream.step(record)

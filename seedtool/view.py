@@ -303,7 +303,8 @@ def run_blueprint(header: dict):
     so_far = rrb.VisibleTimeRange("sim_time", start=rrb.TimeRangeBoundary.infinite(),
                                   end=rrb.TimeRangeBoundary.cursor_relative())
     hidden = [rrb.EntityBehavior(visible=False)] if header.get("world") else []  # a supervisor pose: no odometry
-    the_map = rrb.Spatial2DView(name="map", origin="/world", overrides={
+    # origin "/": the view then applies /world's transform (y up), which a view at /world would take as its frame
+    the_map = rrb.Spatial2DView(name="map", origin="/", contents="/world/**", overrides={
         "/world/trail": so_far, "/world/odometry/trail": [so_far, *hidden], "/world/odometry/robot": hidden or None,
     } if hidden else {"/world/trail": so_far, "/world/odometry/trail": so_far})
     return rrb.Blueprint(
@@ -344,12 +345,14 @@ class RerunView(Sink):
 
     what = "Rerun view"
 
-    def __init__(self, target: Target, world=None, run_dir: Path | None = None, essential: bool = False) -> None:
+    def __init__(self, target: Target, world=None, run_dir: Path | None = None, essential: bool = False,
+                 viewer: Viewer | None = None) -> None:
         """world: the run's World (default: the header's, read against run_dir for its messages);
-        essential: a failure ends the command (replay's, where the view is what was asked for)."""
+        essential: a failure ends the command (replay's, where the view is what was asked for); viewer: one
+        already started for the target (default: started with the stream)."""
         self.target, self.world, self.run_dir, self.essential = target, world, run_dir, essential
         self.shown = str(target.path) if target.kind == "file" else target.kind
-        self.viewer: Viewer | None = None
+        self.viewer = viewer
         self.rec = None
         self.steps = 0
 
@@ -357,7 +360,8 @@ class RerunView(Sink):
         """Start the viewer of a spawn or serve target (a viewer that cannot start drops this sink, with a
         line saying why) and send the map."""
         self.rr = rr = _sdk()
-        self.viewer = start_viewer(self.target)
+        if self.viewer is None:
+            self.viewer = start_viewer(self.target)
         if self.world is None and header.get("world") is not None:
             from seedtool.replay import header_world
 
@@ -594,7 +598,7 @@ def evolve_blueprint():
 
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(rrb.Spatial2DView(name="the best robot's episode", origin="/world"),
+            rrb.Vertical(rrb.Spatial2DView(name="the best robot's episode", origin="/", contents="/world/**"),
                          rrb.TextDocumentView(name="generation", origin="/ga/state"), row_shares=[3, 1]),
             rrb.Vertical(
                 rrb.TimeSeriesView(name="t_n, c_n, f_n", origin="/ga/means"),

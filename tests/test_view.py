@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import signal
 import sys
 import urllib.request
 from pathlib import Path
@@ -266,3 +268,67 @@ def test_a_served_web_viewer_reports_no_usage_and_leaves_the_users_config_alone(
     config = json.loads((tmp_path / "cache" / "seedtool" / "rerun-config" / "rerun" / "analytics.json").read_text())
     assert config["analytics_enabled"] is False
     assert not (tmp_path / "user-config").exists()
+
+
+def test_a_served_robot_records_what_the_host_sensed_and_sent(tmp_path):
+    """`seedtool serve --rerun FILE.rrd` of a sim on loopback, driven by `seedtool run --robot zenoh:NAME`:
+    one row per host step, with the host's own readings, antigens, wheels and poses."""
+    from test_zenoh_cli import serving
+    from spawned import seedtool
+
+    rrd = tmp_path / "served.rrd"
+    served, endpoint, _ = serving("serve", "--robot", "sim:world1", "--name", "viewed", "--seed", "5",
+                                  "--rerun", str(rrd))
+    config = tmp_path / "host.json5"
+    config.write_text(json.dumps({"mode": "client", "connect": {"endpoints": [endpoint]},
+                                  "scouting": {"multicast": {"enabled": False}}}))
+    with served:
+        with seedtool("run", "--robot", "zenoh:viewed", "--max-time", "20", "--json", "--out", str(tmp_path / "host"),
+                      env={**os.environ, "ZENOH_CONFIG": str(config)}) as host:
+            assert host.wait(120) == 0, host.err
+        served.send_signal(signal.SIGTERM)
+        assert served.wait(30) == 0, served.err
+    log, rec = steps(tmp_path / "host"), Recording(rrd)
+    antigen = rec.rows("/network/antigen", "Scalars:scalars")
+    ir = rec.rows("/sensors/ir", "Scalars:scalars")
+    wheels = rec.rows("/robot/wheels", "Scalars:scalars")
+    robot = rec.rows("/world/robot", "Points2D:positions")
+    assert sorted(antigen) == list(range(len(log)))
+    for k, r in enumerate(log):
+        assert antigen[k] == [r["antigen"]] and ir[k] == r["prox"] and wheels[k] == [r["left"], r["right"]]
+        assert np.array_equal(f32(robot[k]), f32([r["pose"][:2]]))
+    frames = rec.rows("/sensors/camera", "Image:buffer")
+    assert {k: bytes(v[0]) for k, v in frames.items()} == {k: bytes.fromhex(r["camera"]) for k, r in enumerate(log)
+                                                           if r["camera"]}
+    assert "/network/state" in rec.entities() and not any(e.startswith("/network/concentration") for e in rec.entities())
+
+
+def test_evolve_shows_each_generation_and_the_best_robots_own_episode(tmp_path):
+    from ga import checkpoint, rundir
+    from seedtool.view import types_per_antigen
+    from tiny_worlds import reachable
+
+    world = tmp_path / "open.toml"
+    world.write_text(reachable())
+    rrd = tmp_path / "ga.rrd"
+    got = cli("evolve", "--world", str(world), "--scheme", "single-5", "--generations", "2", "--seed", "3",
+              "--reeval", "0", "--engine", "compiled", "--workers", "1", "--out", str(tmp_path / "ga"), "-q",
+              "--rerun", str(rrd))
+    assert got.code == 0, got.err
+    history = [json.loads(line) for line in (tmp_path / "ga" / "events.jsonl").read_text().splitlines()]
+    store = rc.RrdReader(rrd).stream().collect()
+    rows = store.reader(index="generation").to_arrow_table().to_pylist()
+    assert [r["generation"] for r in rows] == [h["generation"] for h in history]
+    for r, h in zip(rows, history):
+        assert r["/ga/means:Scalars:scalars"] == [h["t_n"], h["c_n"], h["f_n"]]
+    config = rundir.config_of(rundir.read_manifest(tmp_path / "ga"))
+    gen, _, _ = checkpoint.load_checkpoint(tmp_path / "ga", config)
+    last = rows[-1]
+    assert last["/ga/robots/t:BarChart:values"][0]["buffer"] == pytest.approx(gen.t[0])
+    assert last["/ga/robots/mu:BarChart:values"][0]["buffer"] == pytest.approx(list(gen.mu(0)))
+    assert last["/ga/types:Tensor:data"][0]["buffer"] == types_per_antigen(gen.genomes[0]).ravel().tolist()
+    p, i = gen.ranked()[0]
+    (text,) = last["/ga/state:TextDocument:text"]
+    assert f"t_i {gen.t[p][i]:.1f}" in text and f"re-run here: {gen.t[p][i]:.1f} s" in text  # the GA's own episode
+    (path,) = last["/world/best:LineStrips2D:strips"]
+    assert np.allclose(path[0], load_world(str(world)).start[:2], atol=1e-6)
