@@ -15,6 +15,7 @@ neither read nor changed.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -29,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from seeds.antigens import ANTIGEN_NAMES, N_ANTIGENS, Antigen
+from seeds.antigens import ANTIGEN_NAMES, N_ANTIGENS
 from seeds.errors import UserError
 from seeds.files import reason
 from seeds.seedfile import ANTIBODIES_PER_ANTIGEN
@@ -41,12 +42,14 @@ INSTALL = "pip install 'seedtool[view]'"
 APPLICATION = "seedtool"
 TARGET_HELP = ("Also show the run in Rerun: spawn (the native viewer), serve (the web viewer on this machine) or "
                "FILE.rrd (a recording to open later); needs the view extra (pip install 'seedtool[view]').")
-FLUSH_ROWS = 512  # our choice: steps sent in one batch at most ...
-FLUSH_S = 0.25  # ... and at least this often (wall seconds), so that a live viewer follows the run
+FLUSH_ROWS = 4096  # our choice: steps sent in one batch at most ...
+FLUSH_S = 1.0  # ... and at least this often (wall seconds), so that a live viewer follows the run; a batch
+# costs about 0.5 ms per entity in the SDK however few its rows, so a fast simulation wants few batches
 RECENT_S = 60.0  # our choice: the time-series views show the minute before the time cursor
 VIEWER_START_S = 20.0  # how long a viewer seedtool starts gets to listen
 TRAIL_RADIUS_M = 0.006
 LINE_M = 0.004  # walls, doors and rays, drawn this thick (metres)
+_ANTIGEN_NAMES = [ANTIGEN_NAMES[a] for a in sorted(ANTIGEN_NAMES)]  # by code (Table 1)
 RECORDING_NAMESPACE = uuid.UUID("6f1b3c2e-8a51-4c7e-9d0b-5e2f7a9c1d34")  # our choice: recording ids from headers
 
 # Colours, RGB, as the films draw them (sim/video.py)
@@ -293,6 +296,9 @@ def _antibody(i: int) -> str:
     return "{}.{}".format(*divmod(i, ANTIBODIES_PER_ANTIGEN))
 
 
+_NAMES = [_antibody(i) for i in range(N_ANTIGENS * ANTIBODIES_PER_ANTIGEN)]
+
+
 def run_blueprint(header: dict):
     """The shipped arrangement: the map (with the camera row and the IR below it) left, the network right,
     the timeline below."""
@@ -374,6 +380,8 @@ class RerunView(Sink):
         self._closed: set[int] = set()
         self._last = {"doors": 0, "collisions": 0, "stalls": 0}
         self._odometry_frame = False
+        self._controller = {"hand": "the hand-designed controller", None: "no controller here (a served robot: "
+                            "the host's)"}.get(header.get("controller"), f"{header.get('controller')}")
         rec.log("sensors/ir", rr.SeriesLines(names=[f"ps{i}" for i in range(8)]), static=True)
         rec.log("robot/wheels", rr.SeriesLines(names=["left", "right"], colors=[(30, 110, 220), (220, 120, 30)]),
                 static=True)
@@ -381,6 +389,15 @@ class RerunView(Sink):
             width=CAMERA_WIDTH, height=CAMERA_HEIGHT, color_model="RGB", channel_datatype="U8")), static=True)
         rec.log("network/antigen", rr.SeriesPoints(names="antigen (Table 1 code)", marker_sizes=1.5), static=True)
         rec.log("network/antibody", rr.SeriesPoints(names="acting antibody a*5+k", marker_sizes=1.5), static=True)
+        from sim.epuck import BODY_RADIUS
+
+        dummies = [("world/dummies", BODY_RADIUS, DUMMY)] if self.world is not None and self.world.dummies else []
+        for entity, radius, colour in [("world/robot", BODY_RADIUS, ROBOT), ("world/trail", TRAIL_RADIUS_M, TRAIL),
+                                       ("world/odometry/robot", BODY_RADIUS, ODOMETRY),
+                                       ("world/odometry/trail", TRAIL_RADIUS_M, ODOMETRY)] + dummies:
+            rec.log(entity, rr.Points2D.from_fields(radii=radius, colors=[colour]), static=True)  # positions per step
+        rec.log("world/robot/ir", rr.LineStrips2D.from_fields(radii=LINE_M / 2), static=True)
+        rec.log("world/robot/camera", rr.LineStrips2D.from_fields(radii=LINE_M / 4, colors=[FOV]), static=True)
         if self.world is not None:
             _log_map(rec, rr, self.world)
 
@@ -420,11 +437,16 @@ class RerunView(Sink):
         steps = np.arange(self._sent, self._sent + n)
         self._sent += n
 
+        times: dict[bytes, list] = {}  # the time columns of a set of rows, made once a batch
+
         def send(entity: str, rows, columns) -> None:
             rows = np.asarray(rows, dtype=int)
             if len(rows):
-                rec.send_columns(entity, indexes=[rr.TimeColumn("sim_time", duration=t[rows]),
-                                                  rr.TimeColumn("step", sequence=steps[rows])], columns=columns)
+                key = rows.tobytes()
+                if key not in times:
+                    times[key] = [rr.TimeColumn("sim_time", duration=t[rows]),
+                                  rr.TimeColumn("step", sequence=steps[rows])]
+                rec.send_columns(entity, indexes=times[key], columns=columns)
 
         every = np.arange(n)
         send("network/antigen", every, rr.Scalars.columns(scalars=[r["antigen"] for r in records]))
@@ -448,41 +470,34 @@ class RerunView(Sink):
     def _send_poses(self, records: list[dict], send) -> None:
         rr, rec = self.rr, self.rec
         from sim.epuck import BODY_RADIUS
-        from sim.video import blob_ray, camera_rays, ir_colours, ir_rays
+        from sim.video import blob_rays, camera_rays, ir_colours, ir_rays
 
         posed = [k for k, r in enumerate(records) if "pose" in r]
         if posed:
             poses = np.array([records[k]["pose"] for k in posed], dtype=float)
             xy = poses[:, :2]
-            send("world/robot", posed, rr.Points2D.columns(positions=xy, radii=[BODY_RADIUS] * len(posed),
-                                                           colors=[ROBOT] * len(posed)))
+            send("world/robot", posed, rr.Points2D.columns(positions=xy))
             send("world/robot/heading", posed, rr.Arrows2D.columns(
                 origins=xy, vectors=BODY_RADIUS * np.stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])], -1)))
-            send("world/trail", posed, rr.Points2D.columns(positions=xy, radii=[TRAIL_RADIUS_M] * len(posed),
-                                                           colors=[TRAIL] * len(posed)))
+            send("world/trail", posed, rr.Points2D.columns(positions=xy))
             rayed = [j for j, k in enumerate(posed) if records[k].get("prox")]
             if rayed:
                 rays = ir_rays(poses[rayed]).reshape(-1, 2, 2)
                 colours = ir_colours([records[posed[j]]["prox"] for j in rayed]).reshape(-1, 3)
                 send("world/robot/ir", [posed[j] for j in rayed], rr.LineStrips2D.columns(
-                    strips=rays, colors=colours, radii=[LINE_M / 2] * len(rays)).partition([8] * len(rayed)))
-            cams = camera_rays(poses)
-            strips, counts = [], []
-            for j, k in enumerate(posed):
-                origin, left, right = cams[j]
-                strips += [[origin, left], [origin, right]]
-                marker = records[k].get("marker")
-                if marker is not None and self.world is not None:
-                    end, _ = blob_ray(self.world, records[k]["pose"], marker)
-                    strips.append([origin, end])
-                counts.append(len(strips) - sum(counts))
-            send("world/robot/camera", posed, rr.LineStrips2D.columns(
-                strips=strips, colors=[FOV] * len(strips), radii=[LINE_M / 4] * len(strips)).partition(counts))
+                    strips=rays, colors=colours).partition([8] * len(rayed)))
+            cams = camera_rays(poses)  # the field of view's two edges and the blob's bearing (none: a point)
+            known = [j for j, k in enumerate(posed) if records[k].get("marker") is not None]
+            bearing = np.repeat(cams[:, :1], 2, axis=1)
+            if known and self.world is not None:
+                ends, _ = blob_rays(self.world, poses[known], [records[posed[j]]["marker"][0] for j in known])
+                bearing[known, 1] = ends
+            strips = np.stack([cams[:, [0, 1]], cams[:, [0, 2]], bearing], 1).reshape(-1, 2, 2)
+            send("world/robot/camera", posed, rr.LineStrips2D.columns(strips=strips).partition([3] * len(posed)))
             dummied = [k for k in posed if records[k].get("dummies")]
             if dummied:
                 dummies = [d[:2] for k in dummied for d in records[k]["dummies"]]
-                send("world/dummies", dummied, rr.Points2D.columns(
-                    positions=dummies, radii=[BODY_RADIUS] * len(dummies), colors=[DUMMY] * len(dummies)).partition(
+                send("world/dummies", dummied, rr.Points2D.columns(positions=dummies).partition(
                     [len(records[k]["dummies"]) for k in dummied]))
         if self.world is not None and self.world.doors:  # all open at the first step, then each time one shuts
             from sim.video import doors_closing
@@ -501,10 +516,8 @@ class RerunView(Sink):
                 rec.log("world/odometry", rr.Transform3D(translation=[x, y, 0.0], rotation=rr.RotationAxisAngle(
                     axis=[0, 0, 1], radians=h)), static=True)
             xy = np.array([records[k]["odometry_pose"][:2] for k in odo], dtype=float)
-            send("world/odometry/robot", odo, rr.Points2D.columns(positions=xy, radii=[BODY_RADIUS] * len(odo),
-                                                                  colors=[ODOMETRY] * len(odo)))
-            send("world/odometry/trail", odo, rr.Points2D.columns(positions=xy, radii=[TRAIL_RADIUS_M] * len(odo),
-                                                                  colors=[ODOMETRY] * len(odo)))
+            send("world/odometry/robot", odo, rr.Points2D.columns(positions=xy))
+            send("world/odometry/trail", odo, rr.Points2D.columns(positions=xy))
 
     def _send_supervisor(self, records: list[dict], send) -> None:
         rr = self.rr
@@ -534,8 +547,6 @@ class RerunView(Sink):
 
     def _send_network(self, records: list[dict], send) -> None:
         rr = self.rr
-        from sim.video import behaviour_text
-
         net = [k for k, r in enumerate(records) if "chosen" in r]
         send("network/antibody", net, rr.Scalars.columns(
             scalars=[records[k]["chosen"][0] * ANTIBODIES_PER_ANTIGEN + records[k]["chosen"][1] for k in net]))
@@ -553,27 +564,32 @@ class RerunView(Sink):
                     values.append(v)
         for (what, i), (rows, values) in sorted(series.items()):
             send(f"network/{what}/{_antibody(i)}", rows, rr.Scalars.columns(scalars=values))
+        controller = self._controller
         send("network/state", np.arange(len(records)), rr.TextDocument.columns(
-            text=[_state_text(r, behaviour_text) for r in records], media_type=["text/markdown"] * len(records)))
+            text=[_state_text(r, controller) for r in records], media_type=["text/markdown"] * len(records)))
 
 
-def _state_text(r: dict, behaviour_text) -> str:
+@functools.lru_cache(maxsize=1024)
+def _behaviour(text: str) -> str:
+    from sim.video import behaviour_text
+
+    return behaviour_text(text)
+
+
+def _state_text(r: dict, controller: str) -> str:
     """The step at the time cursor, as markdown: the antigen, the acting antibody and its source robot,
-    the reward, and the candidates."""
-    antigen = Antigen(r["antigen"])
-    lines = [f"**t {r['t']:.1f} s**, antigen **{int(antigen)}** {ANTIGEN_NAMES[antigen]}", ""]
+    the reward and event, and the five candidates."""
+    a = r["antigen"]
+    lines = [f"**t {r['t']:.1f} s**, antigen **{a}** {_ANTIGEN_NAMES[a]}", ""]
     if "chosen" in r:
         a, k = r["chosen"]
-        lines.append(f"antibody **{a}.{k}** (group {a}, source robot {k}): {behaviour_text(r['behaviour'])}")
+        lines.append(f"antibody **{a}.{k}** (group {a}, source robot {k}): {_behaviour(r['behaviour'])}")
     else:
-        lines.append(f"{r.get('controller', 'no network')}: wheels L {r['left']:+.0f} R {r['right']:+.0f}")
+        lines.append(f"{controller}: wheels L {r['left']:+.0f} R {r['right']:+.0f}")
     if r.get("reward") is not None or r.get("event"):
         lines.append(f"reward {r.get('reward')}" + (f", **{r['event']}**" if r.get("event") else ""))
-    if "candidates" in r:
-        lines += ["", "| antibody | concentration | stimulation | activation |", "|---|---|---|---|"]
-        stim = r.get("stimulation", [math.nan] * len(r["candidates"]))
-        for i, c, s, act in zip(r["candidates"], r["concentration"], stim, r["activation"]):
-            lines.append(f"| {_antibody(i)} | {c:.4g} | {s:.4g} | {act:.4g} |")
+    if "candidates" in r:  # their numbers are the network/concentration and network/stimulation series
+        lines.append("candidates, best first: " + " ".join([_NAMES[i] for i in r["candidates"]]))
     return "\n".join(lines)
 
 

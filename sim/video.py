@@ -298,26 +298,31 @@ def camera_rays(poses: np.ndarray) -> np.ndarray:
 
 
 def blob_ray(world: World, pose, marker) -> tuple[tuple[float, float], tuple[int, int, int] | None]:
-    """Where the blob's bearing (seeds.vision.Blob.bearing) from the camera of a robot at pose meets the
-    nearest marker, and that marker's colour; FOV_RAY_M out and None where it meets none."""
-    x, y, h = pose
-    (sx, sy), *_ = camera_rays(np.array([pose]))[0]
-    a = h - math.atan(marker[0] * math.tan(CAMERA_FOV_RAD / 2))
-    dx, dy = math.cos(a), math.sin(a)
-    hits = [(d, m.colour) for m in world.markers if (d := _ray_hits(sx, sy, dx, dy, m.seg.a, m.seg.b)) is not None]
-    d, colour = min(hits, default=(FOV_RAY_M, None))
-    return (float(sx + d * dx), float(sy + d * dy)), colour
+    """Where the blob's bearing from the camera of a robot at pose meets the nearest marker, and that
+    marker's colour (blob_rays for one pose; None where it meets none)."""
+    ends, which = blob_rays(world, np.array([pose]), [marker[0]])
+    return (float(ends[0, 0]), float(ends[0, 1])), None if which[0] < 0 else world.markers[which[0]].colour
 
 
-def _ray_hits(x, y, dx, dy, a, b) -> float | None:
-    """How far along the unit ray (x, y) + t (dx, dy) it meets the segment a-b, or None."""
-    ex, ey = b[0] - a[0], b[1] - a[1]
-    den = dx * ey - dy * ex
-    if abs(den) < 1e-12:
-        return None
-    wx, wy = a[0] - x, a[1] - y
-    t, u = (wx * ey - wy * ex) / den, (wx * dy - wy * dx) / den
-    return t if t >= 0 and 0 <= u <= 1 else None
+def blob_rays(world: World, poses: np.ndarray, xs) -> tuple[np.ndarray, np.ndarray]:
+    """Where the blobs' bearings (seeds.vision.Blob.bearing, from each blob's x) from the cameras of robots at
+    poses meet the nearest marker: (n x (x, y), n indices into world.markers); FOV_RAY_M out and -1 where a
+    bearing meets none."""
+    origins = camera_rays(poses)[:, 0]
+    a = poses[:, 2] - np.arctan(np.asarray(xs, dtype=float) * math.tan(CAMERA_FOV_RAD / 2))
+    d = np.stack([np.cos(a), np.sin(a)], -1)
+    best, which = np.full(len(poses), np.inf), np.full(len(poses), -1)
+    for k, m in enumerate(world.markers):  # the ray (origin + t d, t >= 0) against the segment a-b
+        (ax, ay), (bx, by) = m.seg.a, m.seg.b
+        ex, ey = bx - ax, by - ay
+        den = d[:, 0] * ey - d[:, 1] * ex
+        wx, wy = ax - origins[:, 0], ay - origins[:, 1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t, u = (wx * ey - wy * ex) / den, (wx * d[:, 1] - wy * d[:, 0]) / den
+        hit = (np.abs(den) >= 1e-12) & (t >= 0) & (u >= 0) & (u <= 1) & (t < best)
+        best, which = np.where(hit, t, best), np.where(hit, k, which)
+    best = np.where(which < 0, FOV_RAY_M, best)
+    return origins + best[:, None] * d, which
 
 
 def _text(img, text: str, at, colour, scale: float = 0.45) -> None:
