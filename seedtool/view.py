@@ -244,6 +244,18 @@ def release(viewer: Viewer | None, hold: bool = True) -> None:
         viewer.stop()
 
 
+def _strips(array: np.ndarray):
+    """n line strips of m points each (an n x m x 2 array) as the SDK's own arrow type, built at once (the
+    SDK's converter walks the strips one by one)."""
+    import pyarrow as pa
+    from rerun.components import LineStrip2DBatch
+
+    n, m, _ = array.shape
+    kind = LineStrip2DBatch._ARROW_DATATYPE
+    points = pa.FixedSizeListArray.from_arrays(pa.array(array.astype(np.float32).ravel()), type=kind.value_type)
+    return pa.ListArray.from_arrays(pa.array(np.arange(0, n * m + 1, m, dtype=np.int32)), points, type=kind)
+
+
 # --- the map --------------------------------------------------------------------------------------------
 
 
@@ -308,11 +320,11 @@ def run_blueprint(header: dict):
                                   end=rrb.TimeRangeBoundary.cursor_relative())
     so_far = rrb.VisibleTimeRange("sim_time", start=rrb.TimeRangeBoundary.infinite(),
                                   end=rrb.TimeRangeBoundary.cursor_relative())
-    hidden = [rrb.EntityBehavior(visible=False)] if header.get("world") else []  # a supervisor pose: no odometry
-    # origin "/": the view then applies /world's transform (y up), which a view at /world would take as its frame
-    the_map = rrb.Spatial2DView(name="map", origin="/", contents="/world/**", overrides={
-        "/world/trail": so_far, "/world/odometry/trail": [so_far, *hidden], "/world/odometry/robot": hidden or None,
-    } if hidden else {"/world/trail": so_far, "/world/odometry/trail": so_far})
+    # origin "/": the view applies /world's transform (y up), which a view at /world would take as its frame;
+    # with a supervisor pose the odometry is left out (the blueprint panel adds it back)
+    contents = ["+ /world/**"] + (["- /world/odometry/**"] if header.get("world") else [])
+    the_map = rrb.Spatial2DView(name="map", origin="/", contents=contents,
+                                overrides={"/world/trail": so_far, "/world/odometry/trail": so_far})
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
@@ -379,7 +391,7 @@ class RerunView(Sink):
         self._sent = 0
         self._closed: set[int] = set()
         self._last = {"doors": 0, "collisions": 0, "stalls": 0}
-        self._odometry_frame = False
+        self._odometry_frame = self._network_styled = False
         self._controller = {"hand": "the hand-designed controller", None: "no controller here (a served robot: "
                             "the host's)"}.get(header.get("controller"), f"{header.get('controller')}")
         rec.log("sensors/ir", rr.SeriesLines(names=[f"ps{i}" for i in range(8)]), static=True)
@@ -388,16 +400,16 @@ class RerunView(Sink):
         rec.log("sensors/camera", rr.Image.from_fields(format=rr.components.ImageFormat(
             width=CAMERA_WIDTH, height=CAMERA_HEIGHT, color_model="RGB", channel_datatype="U8")), static=True)
         rec.log("network/antigen", rr.SeriesPoints(names="antigen (Table 1 code)", marker_sizes=1.5), static=True)
-        rec.log("network/antibody", rr.SeriesPoints(names="acting antibody a*5+k", marker_sizes=1.5), static=True)
         from sim.epuck import BODY_RADIUS
 
-        dummies = [("world/dummies", BODY_RADIUS, DUMMY)] if self.world is not None and self.world.dummies else []
-        for entity, radius, colour in [("world/robot", BODY_RADIUS, ROBOT), ("world/trail", TRAIL_RADIUS_M, TRAIL),
-                                       ("world/odometry/robot", BODY_RADIUS, ODOMETRY),
-                                       ("world/odometry/trail", TRAIL_RADIUS_M, ODOMETRY)] + dummies:
+        styles = [("world/odometry/robot", BODY_RADIUS, ODOMETRY), ("world/odometry/trail", TRAIL_RADIUS_M, ODOMETRY)]
+        if self.world is not None:  # a supervisor's world: poses too
+            styles += [("world/robot", BODY_RADIUS, ROBOT), ("world/trail", TRAIL_RADIUS_M, TRAIL)]
+            styles += [("world/dummies", BODY_RADIUS, DUMMY)] if self.world.dummies else []
+            rec.log("world/robot/ir", rr.LineStrips2D.from_fields(radii=LINE_M / 2), static=True)
+            rec.log("world/robot/camera", rr.LineStrips2D.from_fields(radii=LINE_M / 4, colors=[FOV]), static=True)
+        for entity, radius, colour in styles:
             rec.log(entity, rr.Points2D.from_fields(radii=radius, colors=[colour]), static=True)  # positions per step
-        rec.log("world/robot/ir", rr.LineStrips2D.from_fields(radii=LINE_M / 2), static=True)
-        rec.log("world/robot/camera", rr.LineStrips2D.from_fields(radii=LINE_M / 4, colors=[FOV]), static=True)
         if self.world is not None:
             _log_map(rec, rr, self.world)
 
@@ -485,7 +497,7 @@ class RerunView(Sink):
                 rays = ir_rays(poses[rayed]).reshape(-1, 2, 2)
                 colours = ir_colours([records[posed[j]]["prox"] for j in rayed]).reshape(-1, 3)
                 send("world/robot/ir", [posed[j] for j in rayed], rr.LineStrips2D.columns(
-                    strips=rays, colors=colours).partition([8] * len(rayed)))
+                    strips=_strips(rays), colors=colours).partition([8] * len(rayed)))
             cams = camera_rays(poses)  # the field of view's two edges and the blob's bearing (none: a point)
             known = [j for j, k in enumerate(posed) if records[k].get("marker") is not None]
             bearing = np.repeat(cams[:, :1], 2, axis=1)
@@ -493,7 +505,8 @@ class RerunView(Sink):
                 ends, _ = blob_rays(self.world, poses[known], [records[posed[j]]["marker"][0] for j in known])
                 bearing[known, 1] = ends
             strips = np.stack([cams[:, [0, 1]], cams[:, [0, 2]], bearing], 1).reshape(-1, 2, 2)
-            send("world/robot/camera", posed, rr.LineStrips2D.columns(strips=strips).partition([3] * len(posed)))
+            send("world/robot/camera", posed, rr.LineStrips2D.columns(strips=_strips(strips)).partition(
+                [3] * len(posed)))
             dummied = [k for k in posed if records[k].get("dummies")]
             if dummied:
                 dummies = [d[:2] for k in dummied for d in records[k]["dummies"]]
@@ -548,22 +561,25 @@ class RerunView(Sink):
     def _send_network(self, records: list[dict], send) -> None:
         rr = self.rr
         net = [k for k, r in enumerate(records) if "chosen" in r]
+        if net and not self._network_styled:  # a network's run (not the hand controller's, not a served robot)
+            self._network_styled = True
+            self.rec.log("network/antibody", rr.SeriesPoints(names="acting antibody a*5+k", marker_sizes=1.5),
+                         static=True)
+            for what in ("concentration", "stimulation"):  # one series per antibody, a.k
+                self.rec.log(f"network/{what}", rr.SeriesLines(names=_NAMES), static=True)
         send("network/antibody", net, rr.Scalars.columns(
             scalars=[records[k]["chosen"][0] * ANTIBODIES_PER_ANTIGEN + records[k]["chosen"][1] for k in net]))
         rewarded = [k for k, r in enumerate(records) if r.get("reward") is not None]
         send("network/reward", rewarded, rr.Scalars.columns(scalars=[records[k]["reward"] for k in rewarded]))
         cycled = [k for k, r in enumerate(records) if "cycle" in r]
         send("network/cycle", cycled, rr.Scalars.columns(scalars=[records[k]["cycle"] for k in cycled]))
-        series: dict[tuple[str, int], tuple[list[int], list[float]]] = {}
-        for k in net:
-            r = records[k]
-            for what in ("concentration", "stimulation"):
-                for i, v in zip(r["candidates"], r.get(what, ())):
-                    rows, values = series.setdefault((what, i), ([], []))
-                    rows.append(k)
-                    values.append(v)
-        for (what, i), (rows, values) in sorted(series.items()):
-            send(f"network/{what}/{_antibody(i)}", rows, rr.Scalars.columns(scalars=values))
+        for what in ("concentration", "stimulation"):  # a row of all 40, NaN (a gap) off the candidates
+            rows = [k for k in net if what in records[k]]
+            if rows:
+                values = np.full((len(rows), len(_NAMES)), np.nan)
+                for j, k in enumerate(rows):
+                    values[j, records[k]["candidates"]] = records[k][what]
+                send(f"network/{what}", rows, rr.Scalars.columns(scalars=values))
         controller = self._controller
         send("network/state", np.arange(len(records)), rr.TextDocument.columns(
             text=[_state_text(r, controller) for r in records], media_type=["text/markdown"] * len(records)))

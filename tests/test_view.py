@@ -107,16 +107,15 @@ def test_the_run_has_something_of_everything_to_show(trap):
 def test_every_entity_is_there_with_one_row_per_control_step(trap):
     log, rec = trap
     n = len(log)
-    candidates = {"{}.{}".format(*divmod(i, ANTIBODIES_PER_ANTIGEN)) for r in log for i in r["candidates"]}
     per_step = {"/network/antigen", "/network/antibody", "/network/cycle", "/network/state", "/robot/wheels",
+                "/network/concentration", "/network/stimulation",
                 "/sensors/ir", "/sensors/camera/blob", "/supervisor/doors", "/supervisor/collisions",
                 "/supervisor/stalls", "/world/robot", "/world/robot/heading", "/world/robot/ir", "/world/robot/camera",
                 "/world/trail", "/world/odometry/robot", "/world/odometry/trail"}
     sparse = {"/network/reward", "/sensors/camera", "/events", "/world/doors"}
     static = {"/world", "/world/map/walls", "/world/map/markers", "/world/map/finish", "/world/map/start",
               "/world/map/rooms", "/world/map/obstacles", "/world/odometry"}
-    series = {f"/network/{what}/{name}" for what in ("concentration", "stimulation") for name in candidates}
-    assert rec.entities() == per_step | sparse | static | series
+    assert rec.entities() == per_step | sparse | static
     for entity in per_step:
         component = next(c.split(":", 1)[1] for c in rec.columns if c.startswith(entity + ":")
                          and not c.split(":")[1] in ("SeriesLines", "SeriesPoints", "Image"))
@@ -180,13 +179,13 @@ def test_the_network_equals_the_log(trap):
         assert ANTIGEN_NAMES[r["antigen"]] in text and f"source robot {r['chosen'][1]}" in text
     assert reward == {k: [r["reward"]] for k, r in enumerate(log) if r["reward"] is not None}
     assert all(abs(v[0]) <= MAX_SCORE for v in reward.values())
-    for what in ("concentration", "stimulation"):
-        seen: dict[str, dict[int, list[float]]] = {}
+    names = rec.static("/network/concentration", "SeriesLines:names")
+    assert names == ["{}.{}".format(*divmod(i, ANTIBODIES_PER_ANTIGEN)) for i in range(len(names))] and len(names) == 40
+    for what in ("concentration", "stimulation"):  # antibody i's series: its value while a candidate, else a gap
+        got = rec.rows(f"/network/{what}", "Scalars:scalars")
         for k, r in enumerate(log):
-            for i, v in zip(r["candidates"], r[what]):
-                seen.setdefault("{}.{}".format(*divmod(i, ANTIBODIES_PER_ANTIGEN)), {})[k] = [v]
-        for name, rows in seen.items():
-            assert rec.rows(f"/network/{what}/{name}", "Scalars:scalars") == rows, (what, name)
+            values = dict(zip(r["candidates"], r[what]))
+            assert [values.get(i) for i in range(40)] == [None if math.isnan(v) else v for v in got[k]], (what, k)
 
 
 def test_events_doors_and_their_times(trap):
@@ -217,10 +216,21 @@ def test_replay_makes_the_recording_the_run_made(runs, tmp_path):
         assert got.code == 0, got.err
         assert json.loads(got.out)["steps"] == len(steps(out))
         a, b = Recording(rrd), Recording(again)
-        assert a.columns == b.columns and a.table.equals(b.table)
+        assert a.columns == b.columns and _plain(a.table.to_pylist()) == _plain(b.table.to_pylist())
         assert a.store.reader(index=None).to_arrow_table().equals(b.store.reader(index=None).to_arrow_table())
         ids = {rc.RrdReader(p).recordings()[0].recording_id for p in (rrd, again)}
         assert len(ids) == 1  # the same recording id: the header's
+
+
+def _plain(value):
+    """A table's rows with NaN (a gap in a series) as None, so that equal tables compare equal."""
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
 
 
 def test_world2s_dummy_is_on_the_map(runs):
@@ -300,7 +310,7 @@ def test_a_served_robot_records_what_the_host_sensed_and_sent(tmp_path):
     frames = rec.rows("/sensors/camera", "Image:buffer")
     assert {k: bytes(v[0]) for k, v in frames.items()} == {k: bytes.fromhex(r["camera"]) for k, r in enumerate(log)
                                                            if r["camera"]}
-    assert "/network/state" in rec.entities() and not any(e.startswith("/network/concentration") for e in rec.entities())
+    assert "/network/state" in rec.entities() and "/network/concentration" not in rec.entities()  # the host's
 
 
 def test_evolve_shows_each_generation_and_the_best_robots_own_episode(tmp_path):
@@ -332,3 +342,34 @@ def test_evolve_shows_each_generation_and_the_best_robots_own_episode(tmp_path):
     assert f"t_i {gen.t[p][i]:.1f}" in text and f"re-run here: {gen.t[p][i]:.1f} s" in text  # the GA's own episode
     (path,) = last["/world/best:LineStrips2D:strips"]
     assert np.allclose(path[0], load_world(str(world)).start[:2], atol=1e-6)
+
+
+def test_a_run_without_a_world_shows_the_robots_own_odometry(runs, tmp_path):
+    """A real robot's run (no world in its header, no pose in its steps): no map, the dead-reckoned trail
+    from the origin instead, and the blueprint shows it."""
+    out, _ = runs["world2"]
+    real = tmp_path / "real"
+    real.mkdir()
+    header = json.loads((out / "run.json").read_text()) | {"world": None, "robot": "serial:/dev/pts/9"}
+    (real / "run.json").write_text(json.dumps(header))
+    drop = ("pose", "dummies", "doors", "collisions", "stalls", "stalled_s")
+    log = [{k: v for k, v in r.items() if k not in drop} for r in steps(out)]
+    (real / "steps.jsonl").write_text("".join(json.dumps(r) + "\n" for r in log))
+    rrd = tmp_path / "real.rrd"
+    got = cli("replay", str(real), "--rerun", str(rrd))
+    assert got.code == 0, got.err
+    rec = Recording(rrd)
+    assert not any(e.startswith(("/world/map", "/world/robot", "/world/trail", "/supervisor")) for e in rec.entities())
+    trail = rec.rows("/world/odometry/trail", "Points2D:positions")
+    assert all(np.array_equal(f32(trail[k]), f32([r["odometry_pose"][:2]])) for k, r in enumerate(log))
+    assert np.allclose(rec.static("/world/odometry", "Transform3D:translation"), [[0.0, 0.0, 0.0]])
+    assert "- /world/odometry/**" not in _queries(rrd) and "+ /world/**" in _queries(rrd)  # odometry: its view
+    assert "- /world/odometry/**" in _queries(runs["world2"][1])  # with a supervisor pose the map leaves it out
+
+
+def _queries(rrd: Path) -> list[str]:
+    """Every view's contents in the recording's shipped blueprint."""
+    reader = rc.RrdReader(rrd)
+    table = reader.stream(store=reader.blueprints()[0]).collect().reader(index="blueprint").to_arrow_table()
+    return [q for c in table.column_names if c.endswith("ViewContents:query")
+            for row in table.column(c).to_pylist() if row for q in row]
