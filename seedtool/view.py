@@ -16,12 +16,14 @@ neither read nor changed.
 from __future__ import annotations
 
 import functools
+import gc
 import json
 import math
 import os
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 import urllib.parse
 import uuid
@@ -116,7 +118,8 @@ def private_config() -> Path:
             subprocess.run([_cli(), "analytics", "disable"], env=_env(base) | {"CI": "1"}, stdin=subprocess.DEVNULL,
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=VIEWER_START_S, check=False)
         except (OSError, subprocess.SubprocessError) as err:
-            raise UserError(f"--rerun: cannot turn Rerun's usage reporting off in {base} ({reason(err)}); "
+            why = reason(err) if isinstance(err, OSError) else str(err)
+            raise UserError(f"--rerun: cannot turn Rerun's usage reporting off in {base} ({why}); "
                             "no viewer started") from None
         if not _disabled(config):
             raise UserError(f"--rerun: Rerun's usage reporting did not turn off in {config}; no viewer started")
@@ -154,6 +157,10 @@ class Viewer:
 
     def __init__(self, kind: str) -> None:
         self.kind = kind
+        if kind == "spawn" and sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
+                                                                       or os.environ.get("WAYLAND_DISPLAY")):
+            raise UserError("--rerun spawn: no display here (neither DISPLAY nor WAYLAND_DISPLAY is set); "
+                            "use --rerun serve or --rerun FILE.rrd")
         self.grpc_port = _free_port()
         args = [_cli(), "--bind", "127.0.0.1", "--port", str(self.grpc_port)]
         self.web = None
@@ -165,25 +172,25 @@ class Viewer:
         else:
             args += ["--expect-data-soon"]
         self.url = f"rerun+http://127.0.0.1:{self.grpc_port}/proxy"
+        log = tempfile.TemporaryFile()  # the viewer's own log: not ours to show, but what it said if it fails
         try:
             self.process = subprocess.Popen(args, env=_env(private_config()), stdin=subprocess.DEVNULL,
-                                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                            start_new_session=True)
+                                            stdout=log, stderr=log, start_new_session=True)
         except OSError as err:
             raise UserError(f"--rerun {kind}: cannot start the Rerun viewer ({reason(err)})") from None
         ports = [self.grpc_port] + ([web_port] if kind == "serve" else [])
         deadline = time.monotonic() + VIEWER_START_S
         while not all(map(_listening, ports)):
             if self.process.poll() is not None or time.monotonic() > deadline:
-                said = (self.process.stderr.read().decode(errors="replace") if self.process.poll() is not None
-                        else "")
                 self.stop()
-                last = said.strip().splitlines()[-1][:200] if said.strip() else "no answer"
+                log.seek(0)
+                said = log.read().decode(errors="replace").strip()
+                last = said.splitlines()[-1][:200] if said else "no answer"
                 raise UserError(f"--rerun {kind}: the Rerun viewer did not start ({last}); "
                                 + ("is there a display? try --rerun serve or FILE.rrd" if kind == "spawn" else
                                    "try --rerun FILE.rrd"))
             time.sleep(0.05)
-        self.process.stderr.close()  # the viewer's own log: not ours to show
+        log.close()  # the viewer keeps writing to it, unlinked
 
     def stop(self) -> None:
         if self.process.poll() is None:
@@ -438,7 +445,13 @@ class RerunView(Sink):
         records, self._pending = self._pending, []
         self._sent_at = time.monotonic()
         if records:
-            self._send(records)
+            collecting = gc.isenabled()
+            gc.disable()  # a batch makes many small objects and no cycles: no collection while it is made
+            try:
+                self._send(records)
+            finally:
+                if collecting:
+                    gc.enable()
 
     # --- columns ---
 
@@ -517,7 +530,10 @@ class RerunView(Sink):
 
             if self._sent == len(records):  # the first batch sent
                 send("world/doors", [0], _door_columns(rr, self.world, self._closed))
-            for k in posed:
+            n_doors = len(self.world.doors)
+            for k in posed:  # a door can shut only on steps that count more doors passed than are shut
+                if records[k].get("doors", n_doors) <= len(self._closed):
+                    continue
                 if shut := doors_closing(self.world, self._closed, records[k]):
                     self._closed.update(shut)
                     send("world/doors", [k], _door_columns(rr, self.world, self._closed))

@@ -373,3 +373,15 @@ def _queries(rrd: Path) -> list[str]:
     table = reader.stream(store=reader.blueprints()[0]).collect().reader(index="blueprint").to_arrow_table()
     return [q for c in table.column_names if c.endswith("ViewContents:query")
             for row in table.column(c).to_pylist() if row for q in row]
+
+
+def test_spawn_without_a_display_drops_the_view_with_one_line_and_the_run_goes_on(tmp_path, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(sys, "platform", "linux")
+    got = cli("run", "--out", str(tmp_path / "r"), "--max-time", "2", "--engine", "compiled", "--json",
+              "--rerun", "spawn")
+    assert got.code == 0 and json.loads(got.out)["steps"] == 11 and json.loads(got.out)["rerun"] is None
+    notes = [line for line in got.err.splitlines() if "Rerun" in line]
+    assert notes == ["seedtool run: no Rerun view (--rerun spawn: no display here (neither DISPLAY nor WAYLAND_DISPLAY "
+                     "is set); use --rerun serve or --rerun FILE.rrd)"], got.err
