@@ -4,8 +4,8 @@ seedtool starts (`spawn`: the native viewer; `serve`: the web viewer on loopback
 
 Everything is logged on the robot's own clock (the `sim_time` timeline, seconds, and `step`, the control
 step's index), from the record alone, so `seedtool replay RUN_DIR --rerun` makes the recording that
-`seedtool run --rerun` made of that run. Records are sent in columns, a batch at a time, which keeps
-logging within a few per cent of a run's time (bench/view.py).
+`seedtool run --rerun` made of that run. Records are sent in columns, a batch at a time (what that
+costs, measured by bench/view.py: docs/view.md, *Logging cost*).
 
 Rerun's anonymous usage reporting is off in every viewer seedtool starts: the viewer runs with
 XDG_CONFIG_HOME at a configuration of seedtool's own (under $XDG_CACHE_HOME/seedtool), in which
