@@ -114,8 +114,10 @@ def private_config() -> Path:
     if not _disabled(config):
         try:
             base.mkdir(parents=True, exist_ok=True)
-            # CI set: the command itself queues no usage event (Rerun's analytics pipeline is off on CI)
-            subprocess.run([_cli(), "analytics", "disable"], env=_env(base) | {"CI": "1"}, stdin=subprocess.DEVNULL,
+            # CI set: the command itself queues no usage event (Rerun's analytics pipeline is off on CI);
+            # XDG_DATA_HOME too: the analytics data folder it names is made there, not in the user's
+            subprocess.run([_cli(), "analytics", "disable"], env=_env(base) | {"CI": "1", "XDG_DATA_HOME": str(base)},
+                           stdin=subprocess.DEVNULL,
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=VIEWER_START_S, check=False)
         except (OSError, subprocess.SubprocessError) as err:
             why = reason(err) if isinstance(err, OSError) else str(err)

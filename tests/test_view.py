@@ -267,6 +267,7 @@ def test_a_served_web_viewer_reports_no_usage_and_leaves_the_users_config_alone(
 
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "user-config"))
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "user-data"))
     monkeypatch.setenv("FORCE_RERUN_ANALYTICS", "1")  # would turn reporting on; seedtool's viewers drop it
     viewer = view.Viewer("serve")
     try:
@@ -277,7 +278,7 @@ def test_a_served_web_viewer_reports_no_usage_and_leaves_the_users_config_alone(
     assert '<meta name="rerun-analytics" content="off"' in page
     config = json.loads((tmp_path / "cache" / "seedtool" / "rerun-config" / "rerun" / "analytics.json").read_text())
     assert config["analytics_enabled"] is False
-    assert not (tmp_path / "user-config").exists()
+    assert not (tmp_path / "user-config").exists() and not (tmp_path / "user-data").exists()
 
 
 def test_a_served_robot_records_what_the_host_sensed_and_sent(tmp_path):
