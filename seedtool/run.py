@@ -21,6 +21,7 @@ from seedtool.calibrate import CALIBRATION_HELP, calibrated, load_for
 from seedtool.replay import check_video
 from seedtool.robots import ENGINE, ROBOT_HELP
 from seedtool.sinks import HEADER, LOG, PLOT, Film, RunLog, Stream, TrajectoryPlot
+from seedtool.view import TARGET_HELP as VIEW_HELP
 
 DEFAULT_SEED_WORLD = "world1"  # whose reference seeds run in a world that has none of its own
 
@@ -159,6 +160,7 @@ def run(
     video: Path = typer.Option(None, "--video", help="Also film the run as it goes: .mp4 "
                                "(an animated GIF where no codec is found) or .gif; as `seedtool replay` makes."),
     speed: float = typer.Option(1.0, "--speed", help="--video's playback speed, times real time."),
+    rerun: str = typer.Option(None, "--rerun", help=VIEW_HELP),
 ) -> None:
     """Run a controller (idiotypic network or hand-designed) on a robot."""
     from ais_runtime.config import load_config
@@ -189,6 +191,11 @@ def run(
         check_video(video, speed)
     elif speed != 1.0:
         raise UserError(f"--speed {speed}: is --video's playback speed; give --video too")
+    target = view = None
+    if rerun is not None:
+        from seedtool.view import check_target
+
+        target = check_target(rerun)
     out, created = _out_folder(out)
 
     introspect = getattr(ctl, "introspect", None)
@@ -208,17 +215,20 @@ def run(
     what = controller.value + (f" ({ablation.value})" if controller is ControllerKind.ais else
                                f" {source}" if controller is ControllerKind.robot else "")
     try:
+        if target is not None:
+            from seedtool.view import RerunView
+
+            view = RerunView(target, getattr(bot, "world", None))
         stream = Stream([RunLog(out), TrajectoryPlot(out / PLOT, getattr(bot, "world", None))]
-                        + ([Film(video, speed, out)] if video is not None else []))
+                        + ([Film(video, speed, out)] if video is not None else [])
+                        + ([view] if view is not None else []))
     except BaseException:
         bot.close()
         raise
 
     def on_step(t, sensed, speeds):
         poses = (bot.poses if has_poses else (bot.pose,)) if has_pose else None
-        record = step_record(t, sensed, speeds, poses, bot.status())
-        if sensed.odometry is not None:
-            record["odometry_pose"] = [round(v, 4) for v in odometer.update(sensed.odometry)]
+        record = step_record(t, sensed, speeds, poses, bot.status(), odometer)
         if introspect is not None:
             record |= introspect()
         stream.step(record)
@@ -272,6 +282,7 @@ def run(
         "log": str(out / LOG),
         "plot": None,
         "video": None,
+        "rerun": None,
     }
     try:
         result |= stream.close(result)  # the film and the plot are finished here, the robot stopped
@@ -281,6 +292,10 @@ def run(
         _summary(result, status, what, as_json)
     except OSError as err:  # stdout on a full disk
         failure = failure or WriteFailed.of("stdout", err)
+    if view is not None:
+        from seedtool.view import release
+
+        release(view.viewer, hold=not isinstance(failure, KeyboardInterrupt))  # a served web viewer stays up
     if failure is not None:
         raise failure
 
