@@ -21,6 +21,7 @@ from seedtool.calibrate import CALIBRATION_HELP, calibrated, load_for
 from seedtool.replay import check_video
 from seedtool.robots import ENGINE, ROBOT_HELP
 from seedtool.sinks import HEADER, LOG, PLOT, Film, RunLog, Stream, TrajectoryPlot
+from seedtool.view import TARGET_HELP as VIEW_HELP
 
 DEFAULT_SEED_WORLD = "world1"  # whose reference seeds run in a world that has none of its own
 
@@ -161,6 +162,7 @@ def run(
     speed: float = typer.Option(1.0, "--speed", help="--video's playback speed, times real time."),
     bag: Path = typer.Option(None, "--bag", help="Also write the run as it goes as a rosbag2 (a new .mcap file), as "
                              "`seedtool export-bag` makes (pip install '.[ros2]'; docs/ros2.md)."),
+    rerun: str = typer.Option(None, "--rerun", help=VIEW_HELP),
 ) -> None:
     """Run a controller (idiotypic network or hand-designed) on a robot."""
     from ais_runtime.config import load_config
@@ -196,6 +198,11 @@ def run(
 
         check_bag(bag)
         bag_sink = Bag(bag)  # rosbags is there, before the robot is opened
+    target = view = None
+    if rerun is not None:
+        from seedtool.view import check_target
+
+        target = check_target(rerun)
     out, created = _out_folder(out)
 
     introspect = getattr(ctl, "introspect", None)
@@ -215,8 +222,13 @@ def run(
     what = controller.value + (f" ({ablation.value})" if controller is ControllerKind.ais else
                                f" {source}" if controller is ControllerKind.robot else "")
     try:
+        if target is not None:
+            from seedtool.view import RerunView
+
+            view = RerunView(target, getattr(bot, "world", None))
         stream = Stream([RunLog(out), TrajectoryPlot(out / PLOT, getattr(bot, "world", None))]
                         + ([Film(video, speed, out)] if video is not None else [])
+                        + ([view] if view is not None else [])
                         + ([bag_sink] if bag is not None else []))
     except BaseException:
         bot.close()
@@ -224,9 +236,7 @@ def run(
 
     def on_step(t, sensed, speeds):
         poses = (bot.poses if has_poses else (bot.pose,)) if has_pose else None
-        record = step_record(t, sensed, speeds, poses, bot.status())
-        if sensed.odometry is not None:
-            record["odometry_pose"] = [round(v, 4) for v in odometer.update(sensed.odometry)]
+        record = step_record(t, sensed, speeds, poses, bot.status(), odometer)
         if introspect is not None:
             record |= introspect()
         stream.step(record)
@@ -281,6 +291,7 @@ def run(
         "plot": None,
         "video": None,
         "bag": None,
+        "rerun": None,
     }
     try:
         result |= stream.close(result)  # the film and the plot are finished here, the robot stopped
@@ -290,6 +301,10 @@ def run(
         _summary(result, status, what, as_json)
     except OSError as err:  # stdout on a full disk
         failure = failure or WriteFailed.of("stdout", err)
+    if view is not None:
+        from seedtool.view import release
+
+        release(view.viewer, hold=not isinstance(failure, KeyboardInterrupt))  # a served web viewer stays up
     if failure is not None:
         raise failure
 

@@ -1,4 +1,5 @@
-"""`seedtool serve` and `seedtool mock zenoh`: robots on zenoh (docs/zenoh.md)."""
+"""`seedtool serve` and `seedtool mock zenoh`: robots on zenoh (docs/zenoh.md), or with `--ros2` on ROS 2's
+rmw_zenoh with epuck_ros2's topics (docs/ros2.md)."""
 
 from __future__ import annotations
 
@@ -33,15 +34,89 @@ def _pace(clock: str) -> float:
     return Clock.parse(clock).interval_s or 0.0
 
 
-def _open_served(robot_spec: str, clock: str, seed: int, gui: bool, *, calibration: Path | None, perturbation=None,
-                 engine: str | None = None):
-    """The robot `serve` puts on the network, checked and opened, its calibration applied: (robot, kind,
-    pace_s, its engine or None). Logging goes to stderr from here on."""
+class Watched:
+    """The served robot with every step it makes turned into a step record (seeds.loop.step_record), on the
+    robot's side of the link: the reading the host asked for, the frame it was sent (the marker found in it
+    by the rule the host applies), the wheel speeds it was sent, and a served sim's poses and status; the
+    antigen classified from them as the host's control loop classifies it (Table 1). Anything else is the
+    robot's own (pose, status, reset, ...)."""
+
+    def __init__(self, robot, on_step) -> None:
+        from seeds.antigens import Perception
+        from seeds.odometry import Odometer
+
+        self._robot, self._on_step = robot, on_step
+        self._perception, self._odometer = Perception(), Odometer()
+        self._obs, self._frame, self._speeds = None, (False, None), (0.0, 0.0)
+
+    def __getattr__(self, name):
+        return getattr(self._robot, name)
+
+    def read(self):
+        self._obs, self._frame = self._robot.read(), (False, None)
+        return self._obs
+
+    def look(self):
+        from seeds.loop import seen
+
+        frame = self._robot.look()
+        self._frame = seen(frame)
+        return frame
+
+    def drive(self, left: float, right: float) -> None:
+        self._robot.drive(left, right)
+        self._speeds = (float(left), float(right))
+
+    def step(self) -> None:
+        if self._obs is not None:  # as the host's loop logs a step: after its wheels are set, before stepping
+            from seeds.loop import step_record
+
+            obs, (marker, camera) = self._obs, self._frame
+            sensed = self._perception.update(obs.prox, marker, obs.odometry, camera)
+            robot = self._robot
+            poses = getattr(robot, "poses", None) or ([robot.pose] if hasattr(robot, "pose") else None)
+            self._on_step(step_record(obs.t, sensed, self._speeds, poses, robot.status(), self._odometer))
+        self._robot.step()
+
+
+def _episode_target(target, k: int):
+    """Episode k's target: a viewer's, or FILE.rrd for the first episode and FILE-k.rrd for later ones."""
+    from seedtool.view import Target
+
+    if target.kind != "file" or k == 1:
+        return target
+    return Target("file", target.path.with_name(f"{target.path.stem}-{k}{target.path.suffix}"))
+
+
+def _served_header(robot, spec: str, name: str, seed: int) -> dict:
+    """A served robot's recording header: a run's header (seedtool/run.py) of the robot as served."""
+    from seedtool.run import _header
+
+    return _header(robot, robot=spec, controller=None, served_as=name, seed=seed)
+
+
+def _serve(robot_spec: str, name: str, zenoh_config: Path | None, listen: list[str] | None,
+           connect: list[str] | None, clock: str, seed: int, gui: bool, *, calibration: Path | None = None,
+           perturbation=None, engine: str | None = None, rerun: str | None = None, ros2: dict | None = None) -> None:
+    """ros2: {namespace, distro, domain, camera_width} to serve the robot to ROS 2 (bridge.ros2.Ros2Server)
+    instead of on seedtool's zenoh key space (bridge.zenoh.RobotServer)."""
+    from bridge.zenoh import Keys, serve, until_done
     from seedtool.calibrate import calibrated, load_for
     from seedtool.robots import open_robot
 
-    pace = _pace(clock)
     kind = robot_spec.partition(":")[0].partition(",")[0]
+    if ros2 is None:
+        Keys(name)  # check the name before opening the robot
+    else:
+        from bridge.ros2 import Ros2Server, distro_of, domain_of, namespace_of
+
+        ros2 = {**ros2, "namespace": namespace_of(ros2["namespace"]), "distro": distro_of(ros2["distro"]),
+                "domain": domain_of(ros2["domain"])}
+        name = f"/{ros2['namespace']}"
+        if kind == "sim" and clock == "lockstep":
+            raise UserError("--clock lockstep: ROS 2 has no step request; a sim served with --ros2 runs on "
+                            "--clock realtime or xN")
+    pace = _pace(clock)
     if kind in ("zenoh", "ros2"):
         where = "zenoh" if kind == "zenoh" else "ROS 2"
         raise UserError(f"--robot {robot_spec}: already on {where}; serve a sim, serial, wifi or pipuck robot")
@@ -50,33 +125,70 @@ def _open_served(robot_spec: str, clock: str, seed: int, gui: bool, *, calibrati
     if not 0 <= seed <= MAX_SEED:
         raise UserError(f"--seed {seed}: must be 0-{MAX_SEED}")
     ir_map = load_for(robot_spec, calibration)
+    target = None
+    if rerun is not None:
+        from seedtool.view import check_target
+
+        target = check_target(rerun)
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="seedtool serve: %(message)s")
     opened = open_robot(robot_spec, seed=seed, gui=gui, perturbation=perturbation, engine=engine)
-    return calibrated(opened, ir_map), kind, pace, getattr(opened, "engine", None)
+    simulated_by = getattr(opened, "engine", None)  # the simulation engine of a sim robot
+    robot = calibrated(opened, ir_map)
+    views = []  # one recording per episode: a new host of a sim starts a fresh one
+    if target is not None:
+        from seedtool.sinks import Stream
+        from seedtool.view import RerunView
 
+        episodes = [0]
 
-def _ready(server, **fields) -> None:
-    """Print the served robot's first line (JSON) on stdout."""
-    try:
-        print(json.dumps({**json.loads(server.ready_line()), **fields}), flush=True)
-    except OSError as err:  # stdout on a full disk: serving stops the motors on the way out
-        raise WriteFailed.of("stdout", err) from None
+        def record(step: dict) -> None:
+            if not views:
+                episodes[0] += 1
+                views.append(Stream([RerunView(_episode_target(target, episodes[0]), getattr(opened, "world", None),
+                                               viewer=viewer)], "seedtool serve"))
+                views[-1].start(_served_header(opened, robot_spec, name, seed))
+            views[-1].step(step)
 
+        def new_episode() -> None:
+            if views:
+                views.pop().close(None)
 
-def _serve(robot_spec: str, name: str, zenoh_config: Path | None, listen: list[str] | None,
-           connect: list[str] | None, clock: str, seed: int, gui: bool, *, calibration: Path | None = None,
-           perturbation=None, engine: str | None = None) -> None:
-    from bridge.zenoh import Keys, serve
+        from seedtool.view import start_viewer
 
-    Keys(name)  # check the name before opening the robot
-    robot, kind, pace, simulated_by = _open_served(robot_spec, clock, seed, gui, calibration=calibration,
-                                                   perturbation=perturbation, engine=engine)
+        viewer = start_viewer(target)
+        robot = Watched(robot, record)
+
+    def ready(server) -> None:
+        try:
+            print(json.dumps({**json.loads(server.ready_line()), "robot": robot_spec, "clock": clock}), flush=True)
+        except OSError as err:  # stdout on a full disk: serve() stops the motors on the way out
+            raise WriteFailed.of("stdout", err) from None
+
     reset = getattr(robot, "reset", None)  # a sim: every new host gets a fresh, reproducible episode
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))  # unwinds through serve()'s motor stop
-    serve(robot, name, zenoh_config, listen=listen, connect=connect, pace_s=pace,
-          info={"robot": robot_spec, "kind": kind, "clock": clock, "seed": seed,
-                "engine": simulated_by}, ready=lambda server: _ready(server, robot=robot_spec, clock=clock),
-          on_new_host=None if reset is None else lambda: reset(seed))
+
+    def on_new_host() -> None:
+        if target is not None:
+            new_episode()
+        reset(seed)
+
+    try:
+        if ros2 is not None:
+            until_done(lambda: Ros2Server(robot, ros2["namespace"], zenoh_config, distro=ros2["distro"],
+                                          domain=ros2["domain"], pace_s=pace, camera_width=ros2["camera_width"],
+                                          listen=listen, connect=connect,
+                                          reset=None if reset is None else on_new_host), robot, name, ready)
+        else:
+            serve(robot, name, zenoh_config, listen=listen, connect=connect, pace_s=pace,
+                  info={"robot": robot_spec, "kind": kind, "clock": clock, "seed": seed,
+                        "engine": simulated_by}, ready=ready,
+                  on_new_host=None if reset is None else on_new_host)
+    finally:
+        if target is not None:
+            from seedtool.view import release
+
+            new_episode()
+            release(viewer, hold=False)
 
 
 def serve(
@@ -85,11 +197,14 @@ def serve(
     zenoh_config: Path = typer.Option(None, "--zenoh-config", help=_CONFIG_HELP),
     listen: list[str] = typer.Option(None, "--listen", help=f"Listen on {_ENDPOINT_HELP}."),
     connect: list[str] = typer.Option(None, "--connect", help=f"Connect to {_ENDPOINT_HELP}."),
-    clock: str = typer.Option(None, "--clock", help=_CLOCK_HELP + " Default: lockstep; realtime with --ros2."),
+    clock: str = typer.Option(None, "--clock", help=_CLOCK_HELP + " Default: lockstep; realtime for a sim with "
+                              "--ros2."),
     seed: int = typer.Option(0, "--seed", help="Seed of a sim robot's noise."),
     gui: bool = typer.Option(False, "--gui", help="Show a sim robot's simulation."),
     calibration: Path = typer.Option(None, "--calibration", help=CALIBRATION_HELP),
     engine: str = ENGINE,
+    rerun: str = typer.Option(None, "--rerun", help="Also show what the robot senses and is sent in Rerun: spawn, "
+                              "serve or FILE.rrd (a recording per episode; docs/view.md; the view extra)."),
     ros2: str = typer.Option(None, "--ros2", help="Serve it to ROS 2 instead, with epuck_ros2's topics under this "
                              "namespace ('' for none) over rmw_zenoh (docs/ros2.md); --name is then unused."),
     ros_distro: str = typer.Option(None, "--ros-distro", help="--ros2: jazzy or humble (default: $ROS_DISTRO, "
@@ -101,16 +216,11 @@ def serve(
 ) -> None:
     """Put a robot on zenoh (or, with --ros2, on ROS 2). The first line of stdout is JSON once it is there;
     it stops the motors after 500 ms without a wheel command, when its host leaves, and on exit."""
-    if ros2 is not None:
-        from seedtool.ros2_cmd import serve_ros2
-
-        default = "realtime" if robot.partition(":")[0] == "sim" else "lockstep"  # a real robot keeps its own
-        serve_ros2(robot, ros2, zenoh_config, listen, connect, clock or default, seed, gui,
-                   calibration=calibration, engine=engine, distro=ros_distro, domain=domain_id,
-                   camera_width=camera_width)
-        return
-    _serve(robot, name, zenoh_config, listen, connect, clock or "lockstep", seed, gui, calibration=calibration,
-           engine=engine)
+    sim = robot.partition(":")[0] == "sim"
+    _serve(robot, name, zenoh_config, listen, connect, clock or ("realtime" if ros2 is not None and sim else
+                                                                 "lockstep"), seed, gui, calibration=calibration,
+           engine=engine, rerun=rerun, ros2=None if ros2 is None else {
+               "namespace": ros2, "distro": ros_distro, "domain": domain_id, "camera_width": camera_width})
 
 
 def mock_zenoh(
