@@ -1,4 +1,5 @@
-"""`seedtool serve` and `seedtool mock zenoh`: robots on zenoh (docs/zenoh.md)."""
+"""`seedtool serve` and `seedtool mock zenoh`: robots on zenoh (docs/zenoh.md), or with `--ros2` on ROS 2's
+rmw_zenoh with epuck_ros2's topics (docs/ros2.md)."""
 
 from __future__ import annotations
 
@@ -96,16 +97,29 @@ def _served_header(robot, spec: str, name: str, seed: int) -> dict:
 
 def _serve(robot_spec: str, name: str, zenoh_config: Path | None, listen: list[str] | None,
            connect: list[str] | None, clock: str, seed: int, gui: bool, *, calibration: Path | None = None,
-           perturbation=None, engine: str | None = None, rerun: str | None = None) -> None:
-    from bridge.zenoh import Keys, serve
+           perturbation=None, engine: str | None = None, rerun: str | None = None, ros2: dict | None = None) -> None:
+    """ros2: {namespace, distro, domain, camera_width} to serve the robot to ROS 2 (bridge.ros2.Ros2Server)
+    instead of on seedtool's zenoh key space (bridge.zenoh.RobotServer)."""
+    from bridge.zenoh import Keys, serve, until_done
     from seedtool.calibrate import calibrated, load_for
     from seedtool.robots import open_robot
 
-    Keys(name)  # check the name before opening the robot
-    pace = _pace(clock)
     kind = robot_spec.partition(":")[0].partition(",")[0]
-    if kind == "zenoh":
-        raise UserError(f"--robot {robot_spec}: already on zenoh; serve a sim, serial, wifi or pipuck robot")
+    if ros2 is None:
+        Keys(name)  # check the name before opening the robot
+    else:
+        from bridge.ros2 import Ros2Server, distro_of, domain_of, namespace_of
+
+        ros2 = {**ros2, "namespace": namespace_of(ros2["namespace"]), "distro": distro_of(ros2["distro"]),
+                "domain": domain_of(ros2["domain"])}
+        name = f"/{ros2['namespace']}"
+        if kind == "sim" and clock == "lockstep":
+            raise UserError("--clock lockstep: ROS 2 has no step request; a sim served with --ros2 runs on "
+                            "--clock realtime or xN")
+    pace = _pace(clock)
+    if kind in ("zenoh", "ros2"):
+        where = "zenoh" if kind == "zenoh" else "ROS 2"
+        raise UserError(f"--robot {robot_spec}: already on {where}; serve a sim, serial, wifi or pipuck robot")
     if kind != "sim" and pace > 0:
         raise UserError(f"--clock {clock}: only a sim robot is paced; a {kind} robot keeps its own time")
     if not 0 <= seed <= MAX_SEED:
@@ -159,10 +173,16 @@ def _serve(robot_spec: str, name: str, zenoh_config: Path | None, listen: list[s
         reset(seed)
 
     try:
-        serve(robot, name, zenoh_config, listen=listen, connect=connect, pace_s=pace,
-              info={"robot": robot_spec, "kind": kind, "clock": clock, "seed": seed,
-                    "engine": simulated_by}, ready=ready,
-              on_new_host=None if reset is None else on_new_host)
+        if ros2 is not None:
+            until_done(lambda: Ros2Server(robot, ros2["namespace"], zenoh_config, distro=ros2["distro"],
+                                          domain=ros2["domain"], pace_s=pace, camera_width=ros2["camera_width"],
+                                          listen=listen, connect=connect,
+                                          reset=None if reset is None else on_new_host), robot, name, ready)
+        else:
+            serve(robot, name, zenoh_config, listen=listen, connect=connect, pace_s=pace,
+                  info={"robot": robot_spec, "kind": kind, "clock": clock, "seed": seed,
+                        "engine": simulated_by}, ready=ready,
+                  on_new_host=None if reset is None else on_new_host)
     finally:
         if target is not None:
             from seedtool.view import release
@@ -177,18 +197,30 @@ def serve(
     zenoh_config: Path = typer.Option(None, "--zenoh-config", help=_CONFIG_HELP),
     listen: list[str] = typer.Option(None, "--listen", help=f"Listen on {_ENDPOINT_HELP}."),
     connect: list[str] = typer.Option(None, "--connect", help=f"Connect to {_ENDPOINT_HELP}."),
-    clock: str = typer.Option("lockstep", "--clock", help=_CLOCK_HELP),
+    clock: str = typer.Option(None, "--clock", help=_CLOCK_HELP + " Default: lockstep; realtime for a sim with "
+                              "--ros2."),
     seed: int = typer.Option(0, "--seed", help="Seed of a sim robot's noise."),
     gui: bool = typer.Option(False, "--gui", help="Show a sim robot's simulation."),
     calibration: Path = typer.Option(None, "--calibration", help=CALIBRATION_HELP),
     engine: str = ENGINE,
     rerun: str = typer.Option(None, "--rerun", help="Also show what the robot senses and is sent in Rerun: spawn, "
                               "serve or FILE.rrd (a recording per episode; docs/view.md; the view extra)."),
+    ros2: str = typer.Option(None, "--ros2", help="Serve it to ROS 2 instead, with epuck_ros2's topics under this "
+                             "namespace ('' for none) over rmw_zenoh (docs/ros2.md); --name is then unused."),
+    ros_distro: str = typer.Option(None, "--ros-distro", help="--ros2: jazzy or humble (default: $ROS_DISTRO, "
+                                   "else jazzy)."),
+    domain_id: int = typer.Option(None, "--domain-id", help="--ros2: the ROS domain id (default: $ROS_DOMAIN_ID, "
+                                  "else 0)."),
+    camera_width: int = typer.Option(640, "--camera-width", help="--ros2: image_raw's width, as "
+                                     "epuck_ros2_camera's width parameter (640, 320, 256, 128 or 64)."),
 ) -> None:
-    """Put a robot on zenoh. The first line of stdout is JSON (name, key, endpoints) once it is there;
+    """Put a robot on zenoh (or, with --ros2, on ROS 2). The first line of stdout is JSON once it is there;
     it stops the motors after 500 ms without a wheel command, when its host leaves, and on exit."""
-    _serve(robot, name, zenoh_config, listen, connect, clock, seed, gui, calibration=calibration, engine=engine,
-           rerun=rerun)
+    sim = robot.partition(":")[0] == "sim"
+    _serve(robot, name, zenoh_config, listen, connect, clock or ("realtime" if ros2 is not None and sim else
+                                                                 "lockstep"), seed, gui, calibration=calibration,
+           engine=engine, rerun=rerun, ros2=None if ros2 is None else {
+               "namespace": ros2, "distro": ros_distro, "domain": domain_id, "camera_width": camera_width})
 
 
 def mock_zenoh(
