@@ -5,6 +5,12 @@ simulated e-puck's units, fall at the same distances on that robot as in the sim
 The stand: the robot's front touches a flat wall, square to it. `record` backs it away from the wall in
 STATION_STEP_M steps on its own odometry and turns it once on the spot at each station, so every sensor
 sweeps past the wall at every distance; each reading is kept with the pose the wheel steps integrate to.
+The robot's odometry is checked as it goes, so a robot whose counters do not follow its wheels (frozen,
+jumping, wrapping every reply, a mock on a clock that runs faster than the host's) stops at once with
+one line, never drives on: a reading whose change the commands cannot explain (seeds.odometry.
+OdometryCheck) is left out and MAX_IMPOSSIBLE of them end the measurement; every FOLLOW_READINGS
+readings each wheel must have counted FOLLOW_FRACTION of the steps commanded in them, in their
+direction; and the whole stand ends after MAX_READINGS.
 `expected` is what the simulated e-puck reads in that pose (its rays against the wall's plane, the
 sim's mean response curve); `fit` finds per sensor the gain and offset of the robot's readings against
 it (least squares, raw = gain * sim + offset), and `Calibrated` maps a robot's readings back,
@@ -24,7 +30,7 @@ import numpy as np
 from seeds import __version__
 from seeds.errors import UserError
 from seeds.files import FileRefused, load_json, show, write_atomic
-from seeds.odometry import AXLE, STEP_M, STEPS_PER_UNIT, Odometer
+from seeds.odometry import AXLE, STEP_M, STEPS_PER_UNIT, Odometer, OdometryCheck
 from seeds.robot import IR_PERIOD_S, N_IR, Observation, Robot
 from sim import epuck
 
@@ -36,7 +42,22 @@ BACK_STEPS_S = 100  # wheel speed while backing away (13 mm/s)
 SPIN_STEPS_S = 150  # wheel speed while turning on the spot: 43 degrees/s, 8 degrees a reading
 MIN_SAMPLES = 20  # readings with the wall in a sensor's range that a fit needs
 GAIN_RANGE = (0.05, 20.0)  # a robot whose IR differs from the sim's by more is broken or not facing the wall
-SATURATED = epuck.IR_MAX  # a reading at the ADC's top says nothing about the gain
+SATURATED = epuck.IR_MAX  # a reading at the ADC's top says nothing about the gain ...
+CLIPPED = 0  # ... nor one at its bottom (a robot clips the offset-corrected value at 0; docs/serial.md)
+# Our choice: the fit keeps the readings whose expected raw value, gain x sim x (1 -+ CLIP_MARGIN) + offset,
+# stays clear of both limits (the sim's IR noise is at most 12 % of the value, docs/sim.md), chosen by
+# the sim's value so that the noise clipped away biases nothing; it starts from the readings between
+# the limits and is refitted REFITS times
+CLIP_MARGIN = 0.4
+REFITS = 3
+# The stand's readings as planned: backing STATION_STEP_M and turning once on the spot at each station
+PLANNED_READINGS = math.ceil(STATIONS * (STATION_STEP_M / BACK_STEPS_S + math.pi * AXLE / SPIN_STEPS_S)
+                             / (STEP_M * IR_PERIOD_S))
+MAX_READINGS = 2 * PLANNED_READINGS  # our choice: a stand that takes twice its plan is not following its wheels
+MAX_IMPOSSIBLE = 3  # our choice: readings with wheel travel the commands cannot explain before the stand stops
+FOLLOW_READINGS = 10  # our choice: every 10 readings (about 2 s on a robot) each wheel must have counted ...
+FOLLOW_FRACTION = 0.5  # ... at least half of the steps commanded in them, in the commanded direction ...
+FOLLOW_MIN_STEPS = 20  # ... once that is this many steps (the last ones of a move are small)
 TOP_KEYS = ("format", "version", "robot", "ir_curve", "created", "tool_version", "sensors")
 
 
@@ -106,7 +127,7 @@ def load(path: str | Path) -> Calibration:
             raise bad(f"sensors[{k}].{unknown[0]}", f"unknown key; known: {', '.join(fields)}")
         for name, values in fields.items():
             v = sensor.get(name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            if isinstance(v, bool) or not isinstance(v, int | float) or not _finite(v):
                 raise bad(f"sensors[{k}].{name}", f"{show(v)} is not a number")
             values.append(v)
         gain, offset = fields["gain"][-1], fields["offset"][-1]
@@ -121,6 +142,14 @@ def load(path: str | Path) -> Calibration:
     return Calibration(tuple(map(float, fields["gain"])), tuple(map(float, fields["offset"])),
                        tuple(map(float, fields["rms"])), tuple(map(int, fields["samples"])),
                        ir_curve=doc.get("ir_curve", epuck.DEFAULT_IR_CURVE), **text)
+
+
+def _finite(v: int | float) -> bool:
+    """A number a float holds (JSON integers have any number of digits)."""
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
 
 
 class Calibrated:
@@ -141,20 +170,39 @@ class Calibrated:
 # --- the measurement ---
 def record(robot: Robot) -> list[Sample]:
     """Back away from the wall and turn once at each station; every reading with its pose. The motors
-    are stopped at the end (the caller closes the robot)."""
+    are stopped at the end (the caller closes the robot); UserError as soon as the robot's odometry
+    does not follow its wheels (see the module docstring)."""
     samples: list[Sample] = []
     odometer = Odometer()
+    check = OdometryCheck()
+    follow = _Follow()
 
     def reading() -> tuple[float, float, float]:
         obs = robot.read()
         if obs.odometry is None:
             raise UserError("seedtool calibrate: the robot reports no wheel steps, so it cannot measure distances")
-        pose = odometer.update(obs.odometry)
+        follow.readings += 1
+        if follow.readings > MAX_READINGS:
+            raise UserError(f"seedtool calibrate: {MAX_READINGS} readings and not done (the stand takes about "
+                            f"{PLANNED_READINGS}); do the robot's wheel step counters follow its wheels?")
+        steps = check.check(obs.t, obs.odometry)
+        verdict = check.last
+        if steps is None:
+            if check.flagged >= MAX_IMPOSSIBLE:
+                raise UserError(f"seedtool calibrate: the wheels' step counters moved {verdict.change} steps in one "
+                                f"reading where the commanded speeds allow at most ({verdict.allowed[0]:.0f}, "
+                                f"{verdict.allowed[1]:.0f}), {check.flagged} times; are the robot's counters and "
+                                "link sound, and its clock the host's?")
+            return odometer.pose  # where this reading was taken is not known: it is left out
+        follow.update(obs.t, verdict.change)
+        pose = odometer.update(steps)
         samples.append(Sample(pose, tuple(obs.prox)))
         return pose
 
     def drive_steps(left: float, right: float) -> None:
         robot.drive(left / STEPS_PER_UNIT, right / STEPS_PER_UNIT)
+        check.commanded(left / STEPS_PER_UNIT, right / STEPS_PER_UNIT)
+        follow.commanded = (left, right)
         robot.step()
 
     pose = reading()
@@ -174,6 +222,35 @@ def record(robot: Robot) -> list[Sample]:
     return samples
 
 
+class _Follow:
+    """Whether each wheel's counts follow its commands, over windows of FOLLOW_READINGS readings."""
+
+    def __init__(self) -> None:
+        self.readings = 0
+        self.commanded = (0.0, 0.0)  # steps/s, since the last reading
+        self._t: float | None = None
+        self._n = 0
+        self._wanted = [0.0, 0.0]  # steps commanded in this window, each wheel
+        self._made = [0.0, 0.0]  # steps counted in the commanded direction
+
+    def update(self, t: float, change: tuple[int, int]) -> None:
+        if self._t is not None:
+            dt = max(t - self._t, IR_PERIOD_S)
+            for k in (0, 1):
+                self._wanted[k] += abs(self.commanded[k]) * dt
+                self._made[k] += math.copysign(1.0, self.commanded[k]) * change[k] if self.commanded[k] else 0.0
+            self._n += 1
+        self._t = t
+        if self._n < FOLLOW_READINGS:
+            return
+        for k, wheel in enumerate(("left", "right")):
+            if self._wanted[k] >= FOLLOW_MIN_STEPS and self._made[k] < FOLLOW_FRACTION * self._wanted[k]:
+                raise UserError(f"seedtool calibrate: the {wheel} wheel's step counter does not follow the wheel: "
+                                f"{self._made[k]:.0f} steps counted its way in {self._n} readings where "
+                                f"{self._wanted[k]:.0f} were commanded (a blocked wheel, a dead or frozen counter?)")
+        self._n, self._wanted, self._made = 0, [0.0, 0.0], [0.0, 0.0]
+
+
 def expected(pose: tuple[float, float, float], curve: np.ndarray) -> tuple[tuple[float, bool], ...]:
     """Per sensor, the simulated e-puck's mean reading in that pose in front of the wall, and whether the
     wall is within its range; curve: the rows of sim.epuck.curve_table. The wall's face is the plane
@@ -191,27 +268,46 @@ def expected(pose: tuple[float, float, float], curve: np.ndarray) -> tuple[tuple
 
 
 def fit(samples: list[Sample], robot: str = "", ir_curve: str = epuck.DEFAULT_IR_CURVE) -> Calibration:
-    """Each sensor's raw = gain * sim + offset by least squares over its unsaturated readings; UserError
-    for a sensor that never saw the wall or whose readings do not rise as it comes nearer."""
+    """Each sensor's raw = gain * sim + offset by least squares over its readings clear of the ADC's limits
+    (CLIP_MARGIN: a clipped reading says nothing of the gain); UserError, one line naming every sensor
+    at fault, for sensors that saw the wall in too few such readings or whose readings do not rise as
+    they come nearer."""
     curve = epuck.curve_table(ir_curve)
     sim = np.array([expected(s.pose, curve) for s in samples])  # samples x sensors x (mean, in range)
     exp, hit = sim[..., 0], sim[..., 1].astype(bool)
     raw = np.array([s.prox for s in samples], dtype=float)
     gains, offsets, rms, counts = [], [], [], []
+    few, steep = [], []
     for k in range(N_IR):
-        use = raw[:, k] < SATURATED
+        x, y = exp[:, k], raw[:, k]
+        use = (y > CLIPPED) & (y < SATURATED)
         near = use & hit[:, k]
-        if near.sum() < MIN_SAMPLES or np.ptp(exp[near, k]) == 0:
-            raise UserError(f"seedtool calibrate: ps{k} saw the wall in {int(near.sum())} readings (at least "
-                            f"{MIN_SAMPLES} needed); was the robot's front touching a flat wall?")
-        gain, offset = np.polyfit(exp[use, k], raw[use, k], 1)
+        gain = offset = 0.0
+        if near.sum() >= MIN_SAMPLES and np.ptp(x[near]) > 0:
+            gain, offset = np.polyfit(x[use], y[use], 1)
+            for _ in range(REFITS if gain > 0 else 0):
+                use = (gain * x * (1 - CLIP_MARGIN) + offset > CLIPPED) & (gain * x * (1 + CLIP_MARGIN) + offset < SATURATED)
+                near = use & hit[:, k]
+                if near.sum() < MIN_SAMPLES or np.ptp(x[near]) == 0:
+                    break
+                gain, offset = np.polyfit(x[use], y[use], 1)
+        if near.sum() < MIN_SAMPLES or np.ptp(x[near]) == 0:
+            clipped = int((hit[:, k] & ((y <= CLIPPED) | (y >= SATURATED))).sum())
+            few.append(f"ps{k} {int(near.sum())}" + (f" ({clipped} more clipped at 0 or {SATURATED})" if clipped else ""))
+            continue
         if not GAIN_RANGE[0] <= gain <= GAIN_RANGE[1]:
-            raise UserError(f"seedtool calibrate: ps{k}'s gain against the sim is {gain:.3g}, outside "
-                            f"[{GAIN_RANGE[0]:g}, {GAIN_RANGE[1]:g}]; was the robot's front touching a flat wall?")
-        mapped = (raw[near, k] - offset) / gain
+            steep.append(f"ps{k} {gain:.3g}")
+            continue
+        mapped = (y[near] - offset) / gain
         gains.append(float(gain))
         offsets.append(float(offset))
-        rms.append(float(np.sqrt(np.mean((mapped - exp[near, k]) ** 2))))
+        rms.append(float(np.sqrt(np.mean((mapped - x[near]) ** 2))))
         counts.append(int(near.sum()))
+    if few or steep:
+        problems = ([f"readings with the wall in range, between the ADC's limits (at least {MIN_SAMPLES} needed): "
+                     + ", ".join(few)] if few else []) + \
+                   ([f"gain against the sim outside [{GAIN_RANGE[0]:g}, {GAIN_RANGE[1]:g}]: " + ", ".join(steep)]
+                    if steep else [])
+        raise UserError(f"seedtool calibrate: {'; '.join(problems)}; was the robot's front touching a flat wall?")
     created = datetime.now(timezone.utc).isoformat(timespec="seconds")
     return Calibration(tuple(gains), tuple(offsets), tuple(rms), tuple(counts), robot, ir_curve, created)

@@ -12,6 +12,7 @@ from collections.abc import Callable
 from typing import Protocol
 
 from seeds.antigens import OBSTACLE_THRESHOLD, Perception, Sensed
+from seeds.odometry import OdometryCheck
 from seeds.robot import CAMERA_PERIOD_S, IR_PERIOD_S, Observation, Robot, Status
 from seeds.vision import find_marker
 
@@ -26,10 +27,12 @@ class Controller(Protocol):
 
 class Senses:
     """One control period's sensing: the IR, and the camera when no obstacle is sensed and CAMERA_PERIOD_S
-    has passed since the last frame, classified into the antigen (Table 1)."""
+    has passed since the last frame, classified into the antigen (Table 1). With an OdometryCheck, the
+    reading's wheel steps are passed on as it judges them (None for an impossible reading)."""
 
-    def __init__(self) -> None:
+    def __init__(self, odometry: OdometryCheck | None = None) -> None:
         self.perception = Perception()
+        self.odometry = odometry
         self._last_frame = -CAMERA_PERIOD_S
 
     def sense(self, robot: Robot) -> tuple[Observation, Sensed]:
@@ -38,7 +41,8 @@ class Senses:
         if max(obs.prox) < OBSTACLE_THRESHOLD and obs.t - self._last_frame >= CAMERA_PERIOD_S - _CLOCK_SLACK:
             marker = find_marker(robot.look())
             self._last_frame = obs.t
-        return obs, self.perception.update(obs.prox, marker, obs.odometry)
+        steps = obs.odometry if self.odometry is None else self.odometry.check(obs.t, obs.odometry)
+        return obs, self.perception.update(obs.prox, marker, steps)
 
 
 def run(
@@ -46,16 +50,20 @@ def run(
     controller: Controller,
     *,
     max_time: float | None = None,
-    on_step: Callable[[float, Sensed, tuple[float, float]], None] | None = None,
+    on_step: Callable[[float, Sensed, tuple[float, float]], bool | None] | None = None,
+    odometry: OdometryCheck | None = None,
 ) -> Status | None:
-    """Run until the supervisor says done (sim) or max_time seconds have passed; the final Status."""
-    senses = Senses()
+    """Run until the supervisor says done (sim), max_time seconds have passed or on_step returns True; the
+    final Status. odometry: judges each reading's wheel steps against the commands (seeds.odometry)."""
+    senses = Senses(odometry)
     while True:
         obs, sensed = senses.sense(robot)
         speeds = controller.act(sensed, obs.t)
         robot.drive(*speeds)
-        if on_step is not None:
-            on_step(obs.t, sensed, speeds)
+        if odometry is not None:
+            odometry.commanded(*speeds)
+        if on_step is not None and on_step(obs.t, sensed, speeds):
+            return robot.status()
         robot.step()
         status = robot.status()
         if status is not None and status.done:

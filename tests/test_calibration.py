@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import functools
 import json
+import re
 import subprocess
 
 import pytest
@@ -122,7 +123,7 @@ def test_the_calibration_file_round_trips_and_bad_ones_are_refused(tmp_path):
 def test_a_robot_away_from_any_wall_is_refused():
     from sim.robot import SimRobot
 
-    with pytest.raises(UserError, match="ps0's gain against the sim is .*touching a flat wall"):
+    with pytest.raises(UserError, match=r"gain against the sim outside .*: ps0 .*, ps7 .*touching a flat wall"):
         cal.fit(cal.record(SimRobot("world1", seed=0)))  # World 1's start is 20 cm from its walls
 
 
@@ -151,3 +152,105 @@ def test_seedtool_calibrate_then_run_with_the_calibration(tmp_path):
                  ["serve", "--robot", "sim:world1", "--calibration", str(out)]):
         refused = subprocess.run([SEEDTOOL, *args], capture_output=True, text=True, timeout=60)
         assert refused.returncode == 2 and "seedtool: error:" in refused.stderr and "Traceback" not in refused.stderr
+
+
+# --- a robot whose odometry does not follow its wheels (issue 29) ---
+class _Counters:
+    """The calibration stand's sim whose step counters misbehave as `kind` says: frozen (a blocked wheel, a
+    dead encoder), random, wrapping every reply (half the counter's span a reply), or swinging between
+    its two ends every reply (changes of 1-2 steps once unwrapped)."""
+
+    def __init__(self, kind: str, seed: int = 0) -> None:
+        import numpy as np
+        from sim.robot import SimRobot
+
+        self.sim, self.kind, self.n = SimRobot("wall", seed=seed, engine="compiled"), kind, 0
+        self.rng = np.random.default_rng(seed)
+
+    def read(self):
+        from seeds.robot import Observation
+
+        obs = self.sim.read()
+        self.n += 1
+        counts = {"frozen": lambda: (123, -45), "random": lambda: tuple(int(v) for v in self.rng.integers(-32768, 32768, 2)),
+                  "wrapping": lambda: (32767 * self.n, -32767 * self.n),
+                  "swinging": lambda: (32767, -32768) if self.n % 2 else (-32768, 32767)}[self.kind]()
+        return Observation(obs.t, obs.prox, counts)
+
+    def __getattr__(self, name):
+        return getattr(self.sim, name)
+
+
+BAD_COUNTERS = [("frozen", "lockstep"), ("frozen", "realtime"), ("random", "lockstep"), ("wrapping", "lockstep"),
+                ("swinging", "realtime")]
+
+
+@pytest.mark.parametrize("kind, clock", BAD_COUNTERS)
+def test_calibrate_stops_the_motors_and_exits_in_one_line_when_the_counters_do_not_follow(tmp_path, kind, clock):
+    """The issue's probe: frozen counters drove the robot backwards for 59 s until it was killed, jumping
+    ones spun it for 90 s. Now the motors are stopped and calibrate exits 2 in one line, well within 30 s
+    even on a robot in real time, and writes nothing."""
+    import time
+
+    from test_full_disk import _last_command_stops_the_motors, _Wire
+
+    mock = MockSerial(_Counters(kind), clock=clock, tcp_port=0)
+    wire = _Wire(mock)
+    out = tmp_path / "c.json"
+    with mock:
+        began = time.monotonic()
+        done = subprocess.run([SEEDTOOL, "calibrate", "--robot", f"serial:{mock.url}", "--out", str(out)],
+                              capture_output=True, text=True, timeout=60)
+        seconds = time.monotonic() - began
+        assert mock.wait_event("disconnected", 10) is not None
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+    errors = [line for line in done.stderr.splitlines() if line.startswith("seedtool: error: ")]
+    assert len(errors) == 1 and "step counter" in errors[0], done.stderr
+    assert seconds < 30, seconds
+    assert _last_command_stops_the_motors("serial", bytes(wire.received))
+    assert not out.exists()
+
+
+def test_calibrate_refuses_a_mock_whose_clock_runs_ahead_of_the_host(tmp_path):
+    """`mock wifi --clock x50` moves the robot 50 times as far as the host commands a period: the
+    counters are impossible for the host, so the stand stops at once (it ran 5 minutes past the sim's
+    time limit)."""
+    from bridge.mock_wifi import MockWifi
+    from sim.robot import Perturbation, SimRobot
+
+    sim = SimRobot("wall", seed=0, engine="compiled", perturbation=Perturbation(ir_gain=0.05, ir_offset=4095))
+    with MockWifi(sim, clock="x50") as mock:
+        done = subprocess.run([SEEDTOOL, "calibrate", "--robot", f"wifi:{mock.url}", "--out", str(tmp_path / "c.json")],
+                              capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and "commanded speeds allow" in done.stderr and "Traceback" not in done.stderr
+    assert sim.supervisor.time_s < 60  # stopped within the first seconds of robot time
+
+
+def _stand(gain: float, offset: float) -> list[cal.Sample]:
+    from sim.robot import Perturbation, SimRobot
+
+    sim = SimRobot("wall", seed=0, engine="compiled", perturbation=Perturbation(ir_gain=gain, ir_offset=offset))
+    with MockSerial(sim) as mock:
+        robot = SerialEpuck(mock.url)
+        try:
+            return cal.record(robot)
+        finally:
+            robot.close()
+
+
+def test_readings_clipped_at_zero_leave_the_fit():
+    """A robot that reads 150 below the sim clips a third of its readings at 0; with them in the fit,
+    the gains came out 0.94-0.97 and the offsets -42..-49."""
+    c = cal.fit(_stand(1.0, -150.0))
+    assert all(abs(g - 1.0) < 0.03 for g in c.gains), c.gains
+    assert all(o < -100 for o in c.offsets), c.offsets
+
+
+def test_too_few_readings_between_the_limits_are_refused_in_one_line_naming_the_sensors():
+    """--ir-gain 20 --ir-offset -4095 reads 0 below a sim value of 205 and 4095 above 410: before, the
+    calibration came out with gains of 3.1-4.9 and offsets of -124..-196, exit 0."""
+    with pytest.raises(UserError) as refused:
+        cal.fit(_stand(20.0, -4095.0))
+    message = str(refused.value)
+    assert "between the ADC's limits" in message and "clipped at 0 or 4095" in message and "\n" not in message
+    assert {"ps3", "ps4", "ps5", "ps6"} <= set(re.findall(r"ps\d", message))
