@@ -6,7 +6,7 @@ numpy's cost is its per-call overhead, not the arithmetic; here each round is on
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from seeds.jit import njit
 
 
 @njit(cache=True)

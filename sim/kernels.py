@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from seeds.jit import njit
 
 from seeds.vision import CAMERA_FOV_RAD, CAMERA_HEIGHT, CAMERA_WIDTH
 from sim import epuck
