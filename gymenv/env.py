@@ -8,6 +8,10 @@ antibodies, whose behaviour drives this step (Table 2's wheel programs, seeds.be
 from the last antigen to this one (seeds.reinforcement.score). Terminated at the finish line, truncated
 at the supervisor's 1250 s limit; `info["status"]` is the supervisor's Status.
 
+Actions outside the action space are refused (ValueError naming it); step() before reset(), or after the
+episode ended until the next reset(), raises Gymnasium's ResetNeeded, and after close() its
+ClosedEnvironmentError.
+
 Seeding: reset(seed=s) runs the episode `seedtool run --seed s` runs, the sim from s and the wheel
 programs' draws from numpy.random.default_rng(s); reset() without a seed draws the next episode's seed
 from the generator the last seed started.
@@ -22,6 +26,7 @@ import cv2
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ClosedEnvironmentError, ResetNeeded
 
 from seeds.antigens import N_ANTIGENS
 from seeds.behaviours import wheels
@@ -90,9 +95,12 @@ class EPuckEnv(gym.Env):
         })
         self.robot = SimRobot(self.world, engine=engine)  # engine: sim/engines.py's (None: the default)
         self._closed = False
+        self._ended: bool | None = None  # None: never reset; True: terminated or truncated since
         self._film = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if self._closed:
+            raise ClosedEnvironmentError("EPuckEnv: reset() after close()")
         super().reset(seed=seed)
         episode = seed if seed is not None else int(self.np_random.integers(EPISODE_SEEDS))
         self.robot.reset(episode)
@@ -105,15 +113,22 @@ class EPuckEnv(gym.Env):
 
             self._film = Film(self.world, f"{self.world.name} | gymnasium {self.action} | seed {episode}")
             self._film.frame(self._record(), draw=False)
+        self._ended = False
         return self._observation(), self._info(self.robot.status())
 
     def step(self, action):
+        if self._closed:
+            raise ClosedEnvironmentError("EPuckEnv: step() after close()")
+        if self._ended is None:
+            raise ResetNeeded("EPuckEnv: step() before reset()")
+        if self._ended:
+            raise ResetNeeded("EPuckEnv: the episode has ended (terminated or truncated); call reset() first")
         marker = self._sensed.marker
         if self.behaviours is not None:
-            self._chosen = int(action)
+            self._chosen = self._antibody(action)
             speeds = wheels(self.behaviours[self._chosen], None if marker is None else marker.x, self._rng)
         else:
-            left, right = np.clip(np.asarray(action, np.float64), -1.0, 1.0) * WHEEL_ACTION_SCALE
+            left, right = np.clip(self._wheels(action), -1.0, 1.0) * WHEEL_ACTION_SCALE
             speeds = (float(left), float(right))
         self._speeds = speeds
         self.robot.drive(*speeds)
@@ -123,8 +138,27 @@ class EPuckEnv(gym.Env):
         self._obs, self._sensed = self._senses.sense(self.robot)
         if self._film is not None:
             self._film.frame(self._record(), draw=False)
+        self._ended = status.done
         return (self._observation(), float(score(before, self._sensed)), status.completed,
                 status.done and not status.completed, self._info(status))
+
+    def _antibody(self, action) -> int:
+        """An antibody action, checked: an index the action space holds (a bool is not one)."""
+        if isinstance(action, bool | np.bool_) or not self.action_space.contains(action):
+            raise ValueError(f"action {action!r} is not in the action space {self.action_space} "
+                             f"(an antibody index 0-{self.action_space.n - 1})")
+        return int(action)
+
+    def _wheels(self, action) -> np.ndarray:
+        """A wheels action as two finite numbers (then clipped to the box, as documented)."""
+        try:
+            speeds = np.asarray(action, np.float64)
+        except (TypeError, ValueError):
+            speeds = None
+        if speeds is None or speeds.shape != (2,) or not np.isfinite(speeds).all():
+            raise ValueError(f"action {action!r} is not in the action space {self.action_space} "
+                             "(two finite wheel speeds, clipped to [-1, 1])")
+        return speeds
 
     def _observation(self) -> dict:
         s = self._sensed

@@ -160,3 +160,42 @@ def test_the_documented_random_agent_runs_as_it_stands(capsys):
     exec(compile(example, "docs/gym.md", "exec"), {})
     out = capsys.readouterr().out
     assert out.startswith("random antibodies: return ") and "'done': True" in out
+
+
+def test_an_action_outside_the_space_is_refused_naming_it():
+    """Before, -1 ran antibody 39 (and info said -1) and 40 or 2**70 raised a bare IndexError."""
+    env = EPuckEnv("world1")
+    env.reset(seed=0)
+    for bad in (-1, 40, 2**70, 3.5, "3", True, None, [1, 2]):
+        with pytest.raises(ValueError, match=r"is not in the action space Discrete\(40\)"):
+            env.step(bad)
+    assert env.step(np.int64(39))[4]["antibody"] == 39 and env.step(0)[4]["antibody"] == 0
+    env.close()
+    env = EPuckEnv("world1", action="wheels")
+    env.reset(seed=0)
+    for bad in (np.array([np.nan, 0.0]), [1.0], [[1.0, 1.0]], "fast", np.array([np.inf, 1.0])):
+        with pytest.raises(ValueError, match=r"is not in the action space Box\(-1.0, 1.0, \(2,\), float32\)"):
+            env.step(bad)
+    assert env.step([2.0, -0.5])[4]["wheels"] == (WHEEL_ACTION_SCALE, -0.5 * WHEEL_ACTION_SCALE)  # clipped
+    env.close()
+
+
+def test_step_before_reset_after_the_episode_and_after_close_raise_gymnasiums_errors(tmp_path):
+    """Before: stepping past truncation kept simulating, and a step after close() surfaced pybullet's
+    "Not connected to physics server"."""
+    (tmp_path / "near.toml").write_text(reachable("near", finish_x=0.3))
+    env = EPuckEnv(str(tmp_path / "near.toml"), action="wheels")
+    with pytest.raises(gym.error.ResetNeeded, match="before reset"):
+        env.step([0.5, 0.5])
+    env.reset(seed=0)
+    while not env.step([0.5, 0.5])[2]:
+        pass
+    t = env.robot.status().time_s
+    with pytest.raises(gym.error.ResetNeeded, match="episode has ended"):
+        env.step([0.5, 0.5])
+    assert env.robot.status().time_s == t  # nothing simulated
+    assert env.reset(seed=1)[1]["status"]["time_s"] == 0.0 and not env.step([0.5, 0.5])[2]
+    env.close()
+    for call in (lambda: env.step([0.5, 0.5]), lambda: env.reset(seed=0)):
+        with pytest.raises(gym.error.ClosedEnvironmentError, match="after close"):
+            call()
