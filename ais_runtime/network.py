@@ -284,8 +284,11 @@ class Network:
         reward = None if self._prev is None else score(self._prev, sensed)
         if self._prev is None:
             self._last_change_t = t
-        if self.confinement is not None and sensed.odometry is not None:
-            self.confinement.update(t, sensed.odometry)
+        if self.confinement is not None:
+            if sensed.odometry is not None:
+                self.confinement.update(t, sensed.odometry)
+            else:  # no trustworthy position (an impossible reading, seeds.odometry): no evidence until the next
+                self.confinement.restart(None)
         w = self.step(int(sensed.antigen), t, reward, self.mimic and is_stalled(sensed))
         if self.confinement is not None:
             self.confinement.used(w, int(sensed.antigen))

@@ -4,6 +4,11 @@
 a file written a line at a time, each line whole or not there. Either raises `WriteFailed` (naming the
 file) when the disk refuses a write.
 
+Output files: every command refuses to write over a file that exists unless given `--force`, and then
+replaces it atomically (README, *Output files*); `check_output` says so before any work starts, and
+also refuses a place that cannot take the file (no such folder, one that refuses a new file, a name
+too long for the file system), so no robot moves and no episode runs for a file that cannot be written.
+
 Reading a user file never blocks and never runs away: `read_bounded` refuses anything but a regular
 file (a directory, a FIFO, a device) without opening it for a blocking read, and refuses a file above
 its size limit unread; `load_toml` and `load_json` then parse it and `check_plain` bounds the parsed
@@ -27,6 +32,55 @@ from seeds.errors import UserError, WriteFailed
 MAX_DEPTH = 32  # our choice: tables and arrays nested deeper than this in a user file are refused (a world needs 3)
 INT_BOUND = 1 << 63  # TOML's integers are 64-bit signed (toml.io 1.0.0, "Integer"); JSON ones are held to the same
 _SHOW_CHARS = 60  # a key or value quoted in a message is cut to this, so a hostile file cannot flood the output
+TEMP_NAME_CHARS = 40  # our choice: a temporary file is named after at most this much of its file's name, so it
+# fits wherever the file's own name does
+FORCE_HELP = "Write over an existing output file (replaced atomically); without it one is refused."
+
+
+def temp_prefix(path: Path) -> str:
+    """The prefix of the temporary file that becomes path (hidden, in the same folder)."""
+    return f".{path.name[:TEMP_NAME_CHARS]}."
+
+
+def shown_path(path: str | os.PathLike) -> str:
+    """A path for a one-line message: a long one cut in the middle."""
+    text = str(path)
+    return text if len(text) <= 2 * _SHOW_CHARS else f"{text[:_SHOW_CHARS]}...{text[-20:]}"
+
+
+def check_output(path: str | os.PathLike, option: str, force: bool = False) -> None:
+    """The output file `option` names, checked before any work starts (UserError, "<option> <path>: ..."):
+    refused if it exists (unless force), is a folder, or its folder is missing, refuses a new file or
+    takes no name that long."""
+    path = Path(path)
+    where = f"{option} {shown_path(path)}"
+    try:
+        _check_output(path, where, force)
+    except OSError as err:  # a path the system refuses to look at (a folder name too long, ...)
+        raise UserError(f"{where}: {reason(err)}") from None
+
+
+def _check_output(path: Path, where: str, force: bool) -> None:
+    folder = path.parent
+    if not folder.is_dir():
+        raise UserError(f"{where}: no folder {shown_path(folder)}")
+    try:
+        name_max = os.pathconf(folder, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        name_max = 255
+    if len(os.fsencode(path.name)) > name_max:
+        raise UserError(f"{where}: the name is {len(os.fsencode(path.name))} bytes long; this file system takes "
+                        f"at most {name_max}")
+    if path.is_dir():
+        raise UserError(f"{where}: is a folder")
+    if (path.exists() or path.is_symlink()) and not force:
+        raise UserError(f"{where}: exists; give --force to replace it, or choose another name")
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=temp_prefix(path), suffix=".tmp")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise UserError(f"{where}: cannot write in {shown_path(folder)} ({reason(err)})") from None
 
 
 def write_atomic(path: str | os.PathLike, data: bytes | str) -> None:
@@ -36,7 +90,7 @@ def write_atomic(path: str | os.PathLike, data: bytes | str) -> None:
     raw = data.encode() if isinstance(data, str) else data
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=temp_prefix(path), suffix=".tmp")
     except OSError as err:
         raise WriteFailed.of(path, err) from None
     try:
@@ -69,6 +123,11 @@ class LineLog:
         except OSError as err:
             raise WriteFailed.of(self.path, err) from None
         self._size = os.fstat(self._fd).st_size  # where the last whole line ends
+
+    @property
+    def size(self) -> int:
+        """Bytes in the file: its whole lines."""
+        return self._size
 
     def write(self, line: str) -> None:
         data = memoryview(line.encode())

@@ -53,8 +53,9 @@ def run(
     on_step: Callable[[float, Sensed, tuple[float, float]], bool | None] | None = None,
     odometry: OdometryCheck | None = None,
 ) -> Status | None:
-    """Run until the supervisor says done (sim), max_time seconds have passed or on_step returns True; the
-    final Status. odometry: judges each reading's wheel steps against the commands (seeds.odometry)."""
+    """Run until the supervisor says done (sim), max_time seconds have passed or on_step returns True (True
+    itself: any other value goes on); the final Status. odometry: judges each reading's wheel steps
+    against the commands (seeds.odometry)."""
     senses = Senses(odometry)
     while True:
         obs, sensed = senses.sense(robot)
@@ -62,7 +63,7 @@ def run(
         robot.drive(*speeds)
         if odometry is not None:
             odometry.commanded(*speeds)
-        if on_step is not None and on_step(obs.t, sensed, speeds):
+        if on_step is not None and on_step(obs.t, sensed, speeds) is True:
             return robot.status()
         robot.step()
         status = robot.status()

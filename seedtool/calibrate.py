@@ -10,6 +10,7 @@ from pathlib import Path
 import typer
 
 from seeds.errors import UserError
+from seeds.files import FORCE_HELP, check_output
 from seedtool.robots import ROBOT_HELP
 
 CALIBRATION_HELP = ("Calibration file of this robot (seedtool calibrate): its IR readings are mapped onto the "
@@ -39,8 +40,8 @@ def calibrated(robot, calibration):
 
 def calibrate(
     robot: str = typer.Option(..., "--robot", help=ROBOT_HELP + "; not sim."),
-    out: Path = typer.Option(Path("calibration.json"), "--out", help="The calibration file to write (never over "
-                             "an existing one)."),
+    out: Path = typer.Option(Path("calibration.json"), "--out", help="The calibration file to write."),
+    force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print the calibration as JSON instead of a table."),
 ) -> None:
     """Place the robot with its front touching a flat wall, square to it, nothing else within 10 cm; it backs
@@ -52,8 +53,7 @@ def calibrate(
     if robot.partition(":")[0] == "sim":
         raise UserError(f"--robot {robot}: the simulated e-puck needs no calibration; calibrate a real robot "
                         "(or a mock: docs/serial.md)")
-    if out.exists() or out.is_symlink():
-        raise UserError(f"--out {out}: exists; choose another --out (a calibration is never written over)")
+    check_output(out, "--out", force)  # before the robot moves
     bot = open_robot(robot)
     print(f"seedtool calibrate: {robot}: backing away from the wall to {STATIONS * STATION_STEP_M * 100:.0f} cm, "
           f"turning on the spot every {STATION_STEP_M * 1000:.0f} mm", file=sys.stderr, flush=True)

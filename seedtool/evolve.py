@@ -11,7 +11,7 @@ import typer
 
 from seeds import MAX_SEED
 from seeds.errors import UserError
-from seeds.files import reason
+from seeds.files import FORCE_HELP, check_output
 from seedtool.robots import ENGINE
 
 DEFAULT_WORLD = "world1"
@@ -96,6 +96,7 @@ def export(
     run: Path = typer.Argument(..., help="A finished run directory."),
     output: Path = typer.Option(None, "-o", "--output", help="Seed file to write (default: ./<run name>.seed.<format>)."),
     fmt: str = typer.Option(None, "--format", help="json or msgpack (default: from the -o suffix, else json)."),
+    force: bool = typer.Option(False, "--force", help=FORCE_HELP),
 ) -> None:
     """Write the seed file of a finished run; refuses an unfinished or damaged run."""
     from ga.rundir import finished_seedfile
@@ -109,9 +110,7 @@ def export(
         output = Path(f"{run.resolve().name}.seed.{fmt}")
     elif not output.name.endswith(f".{fmt}"):
         raise UserError(f"-o {output}: a {fmt} seed file must end in .{fmt}")
+    check_output(output, "-o", force)
     sf = finished_seedfile(run)
-    try:
-        seedfile.save(sf, output, encoding=fmt)
-    except OSError as err:
-        raise UserError(f"-o {output}: cannot write ({reason(err)})") from None
+    seedfile.save(sf, output, encoding=fmt)  # atomic; WriteFailed (exit 1) if the disk refuses it
     typer.echo(f"wrote {output}")

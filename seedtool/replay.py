@@ -14,26 +14,26 @@ from pathlib import Path
 
 import typer
 
-from seeds.errors import UserError
-from seeds.files import FileRefused, load_json, parse_json, reason, show
+from seeds.errors import UserError, WriteFailed
+from seeds.files import FORCE_HELP, FileRefused, check_output, load_json, parse_json, reason, show, shown_path
 
 HEADER, LOG = "run.json", "steps.jsonl"
 MAX_HEADER_BYTES = 512 * 1024  # run.json holds the world file (at most 256 KiB, sim/world.py MAX_BYTES) and a few fields
 MAX_LINE_BYTES = 64 * 1024  # a step record is about 500 bytes
-MAX_SPEED = 1000.0  # our choice: --speed up to 1000x real time (a 1250 s run in 1.25 s)
+MAX_SPEED = 1000.0  # our choice: --speed up to 1000x real time (a 1250 s run in 1.25 s) ...
+MIN_SPEED = 0.01  # ... and down to a hundredth of it (a 192 ms step lasts 19.2 s)
 VIDEO_SUFFIXES = (".mp4", ".gif")
+MAX_POSE_M = 10_000.0  # our choice: a logged x or y farther out is damage (worlds lie within 50 m, sim/world.py)
 
 
-def check_video(video: Path, speed: float) -> None:
-    """--video and --speed, checked before any work starts."""
+def check_video(video: Path, speed: float, force: bool = False) -> None:
+    """--video and --speed, checked before any work starts (seeds.files.check_output: the rule for an
+    existing file, and a place that cannot take one)."""
     if video.suffix.lower() not in VIDEO_SUFFIXES:
-        raise UserError(f"--video {video}: the name must end in {' or '.join(VIDEO_SUFFIXES)}")
-    if not video.parent.is_dir():
-        raise UserError(f"--video {video}: no folder {video.parent}")
-    if video.is_dir():
-        raise UserError(f"--video {video}: is a folder")
-    if not (math.isfinite(speed) and 0 < speed <= MAX_SPEED):
-        raise UserError(f"--speed {speed}: must be above 0 and at most {MAX_SPEED:g} (times real time)")
+        raise UserError(f"--video {shown_path(video)}: the name must end in {' or '.join(VIDEO_SUFFIXES)}")
+    if not (math.isfinite(speed) and MIN_SPEED <= speed <= MAX_SPEED):
+        raise UserError(f"--speed {speed}: must be from {MIN_SPEED:g} to {MAX_SPEED:g} (times real time)")
+    check_output(video, "--video", force)
 
 
 def read_header(run_dir: Path) -> dict:
@@ -73,7 +73,7 @@ def _integer(v, lo: int = 0, hi: int = 1 << 31) -> bool:
 
 
 def _pose(v) -> bool:
-    return isinstance(v, list) and len(v) == 3 and all(map(_number, v))
+    return isinstance(v, list) and len(v) == 3 and all(map(_number, v)) and max(abs(v[0]), abs(v[1])) <= MAX_POSE_M
 
 
 def _numbers(v) -> bool:
@@ -86,7 +86,7 @@ _FIELDS = (
     ("antigen", True, lambda v: _integer(v, 0, 7), "an antigen code 0-7"),
     ("left", True, _number, "a wheel speed"),
     ("right", True, _number, "a wheel speed"),
-    ("pose", False, _pose, "[x, y, heading]"),
+    ("pose", False, _pose, f"[x, y, heading], x and y within {MAX_POSE_M:g} m"),
     ("prox", False, lambda v: isinstance(v, list) and len(v) == 8 and all(map(_number, v)), "8 IR values"),
     ("marker", False, lambda v: v is None or (isinstance(v, list) and len(v) == 2 and all(map(_number, v))),
      "null or [x, size]"),
@@ -184,8 +184,10 @@ def film(run_dir: Path, video: Path, speed: float) -> dict:
             raise UserError(f"{run_dir / LOG}: no steps to film") from None
         raise UserError(f"{run_dir / LOG}: no step has a pose (a real robot's run logs none); nothing to film") \
             from None
+    except WriteFailed:
+        raise
     except OSError as err:
-        raise UserError(f"--video {video}: cannot write ({reason(err)})") from None
+        raise WriteFailed.of(video, err) from None
     seconds = time.perf_counter() - began
     unposed = seen["steps"] - seen["filmed"]
     if unposed:
@@ -203,6 +205,7 @@ def replay(
     video: Path = typer.Option(None, "--video", help="The video to write: .mp4 (OpenCV's VideoWriter; an animated "
                                "GIF where no codec is found) or .gif (default: RUN_DIR/run.mp4)."),
     speed: float = typer.Option(1.0, "--speed", help="Playback speed, times real time (e.g. 10)."),
+    force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object instead of the summary."),
 ) -> None:
     """Film a run from its log, with no re-simulation: the world from above, the robot, its IR and camera,
@@ -210,7 +213,7 @@ def replay(
     if not run_dir.is_dir():
         raise UserError(f"{run_dir}: not a folder")
     video = run_dir / "run.mp4" if video is None else video
-    check_video(video, speed)
+    check_video(video, speed, force)
     info = film(run_dir, video, speed)
     if as_json:
         typer.echo(json.dumps(info))

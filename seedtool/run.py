@@ -15,16 +15,21 @@ import typer
 from ais_runtime.controllers import AIS, HAND, ROBOT, VARIANTS, reference_seeds
 from seeds import MAX_SEED, __version__
 from seeds.errors import UserError, WriteFailed, describe
-from seeds.files import LineLog, read_bounded, reason, write_atomic
+from seeds.files import FORCE_HELP, LineLog, read_bounded, reason, write_atomic
 from seeds.metrics import quality
 from seeds.robot import IR_PERIOD_S
 from seedtool.calibrate import CALIBRATION_HELP, calibrated, load_for
 from seedtool.replay import HEADER, LOG, check_video
 from seedtool.robots import ENGINE, ROBOT_HELP
+from sim.supervisor import TIME_LIMIT_S
 
 PLOT = "trajectory.png"
 DEFAULT_SEED_WORLD = "world1"  # whose reference seeds run in a world that has none of its own
 MAX_PLOT_POINTS = 20_000  # our choice: the trajectory plot keeps at most this many points (a World 1 run has ~3500)
+# A robot without a supervisor (serial, WiFi, Pi-puck, a served real robot) has no finish line: unless
+# --max-time says otherwise its run ends at the paper's time limit (sim/supervisor.py TIME_LIMIT_S).
+UNSUPERVISED_MAX_TIME_S = TIME_LIMIT_S
+MAX_LOG_BYTES = 256 * 1024 * 1024  # our choice: steps.jsonl stops the run here (a 1250 s run logs 1.5-5 MB)
 
 
 class ControllerKind(str, Enum):
@@ -81,14 +86,21 @@ def make_controller(kind: ControllerKind, ablation: Ablation, seeds: Path | None
         raise UserError(str(err)) from None
 
 
-def _out_folder(out: Path | None) -> tuple[Path, Path | None]:
+def _previous_run(out: Path) -> list[Path]:
+    """The files of a previous run in the folder."""
+    return [out / name for name in (HEADER, LOG, PLOT) if (out / name).exists() or (out / name).is_symlink()]
+
+
+def _out_folder(out: Path | None, force: bool = False) -> tuple[Path, Path | None]:
     """The run's folder, created, and the outermost folder created for it (None: it existed). An explicit
-    --out that holds a previous run is refused; the default runs/run-<time> gets a -2, -3, ... suffix
-    when another run started in the same second."""
+    --out that holds a previous run is refused without force (with it, that run's files are removed once
+    the robot is open); the default runs/run-<time> gets a -2, -3, ... suffix when another run started in
+    the same second."""
     if out is not None:
-        taken = [name for name in (HEADER, LOG, PLOT) if (out / name).exists() or (out / name).is_symlink()]
-        if taken:
-            raise UserError(f"--out {out}: holds a previous run ({taken[0]}); choose another --out")
+        taken = _previous_run(out)
+        if taken and not force:
+            raise UserError(f"--out {out}: holds a previous run ({taken[0].name}); give --force to replace it, "
+                            "or choose another --out")
         candidates = [out]
     else:
         base = Path("runs") / f"run-{datetime.now(timezone.utc):%Y%m%dT%H%M%SZ}"
@@ -171,17 +183,29 @@ def _header(bot, **fields) -> dict:
             "world": None if world is None else {"name": world.name, "toml": text}}
 
 
-def _film(out: Path, video: Path, speed: float) -> str | None:
-    """Film the finished run from its log; a failure is a note, never the end of the summary."""
+def _film(out: Path, video: Path, speed: float) -> tuple[str | None, WriteFailed | None]:
+    """Film the finished run from its log: (the film, None), or (None, the WriteFailed if the disk refused
+    it); a failure is a note, never the end of the summary."""
     from seedtool.replay import film
 
     try:
-        return film(out, video, speed)["video"]
+        return film(out, video, speed)["video"], None
+    except WriteFailed as err:
+        return None, err  # the run ends with it, after the summary
     except Exception as err:
-        print(f"seedtool run: no video ({describe(err)})", file=sys.stderr)
+        _say(f"no video ({describe(err)})")
+        return None, None
     except KeyboardInterrupt:
-        print("seedtool run: no video (interrupted)", file=sys.stderr)
-    return None
+        _say("no video (interrupted)")
+    return None, None
+
+
+def _say(text: str) -> None:
+    """A note on stderr, one line (a stderr that cannot be written says nothing)."""
+    try:
+        print(f"seedtool run: {text}", file=sys.stderr, flush=True)
+    except OSError:
+        pass
 
 
 def _plot(robot, path: Path, trajectory: list[tuple[float, float]]) -> bool:
@@ -215,7 +239,9 @@ def run(
     gui: bool = typer.Option(False, "--gui", help="Show the simulation."),
     engine: str = ENGINE,
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object instead of the summary."),
-    max_time: float = typer.Option(None, "--max-time", help="Stop after this many seconds (real robots have no supervisor)."),
+    max_time: float = typer.Option(None, "--max-time", help="Stop after this many seconds (default: a sim at its "
+                                   "supervisor's finish or time limit; a robot without a supervisor at "
+                                   f"{UNSUPERVISED_MAX_TIME_S:g} s, the paper's time limit)."),
     out: Path = typer.Option(None, "--out", help="Folder for run.json, steps.jsonl and trajectory.png (default runs/run-<time>)."),
     zenoh_config: Path = typer.Option(None, "--zenoh-config", help="zenoh's own JSON5 config for --robot zenoh:NAME, "
                                       "or a shipped one: loopback (the default) or usrpwd (with a credentials "
@@ -224,15 +250,17 @@ def run(
     video: Path = typer.Option(None, "--video", help="Also film the run from its log once the robot is closed: .mp4 "
                                "(an animated GIF where no codec is found) or .gif; as `seedtool replay` makes."),
     speed: float = typer.Option(1.0, "--speed", help="--video's playback speed, times real time."),
+    force: bool = typer.Option(False, "--force", help="Write over a previous run in --out and an existing "
+                               "--video (replaced); without it they are refused."),
 ) -> None:
     """Run a controller (idiotypic network or hand-designed) on a robot."""
     from ais_runtime.config import load_config
     from seeds.loop import run as loop_run
     from seeds.loop import step_record
-    from seeds.odometry import Odometer
+    from seeds.odometry import Odometer, OdometryCheck
     from seedtool.robots import open_robot
-    if max_time is not None and not max_time > 0:
-        raise UserError(f"--max-time {max_time}: must be > 0")
+    if max_time is not None and not (math.isfinite(max_time) and max_time > 0):
+        raise UserError(f"--max-time {max_time}: must be a number of seconds above 0")
     if controller is ControllerKind.hand and (ablation.value != "none" or seeds or config):
         raise UserError("--controller hand takes no --seeds, --ablation or --config")
     if controller is ControllerKind.robot and (ablation.value != "none" or config):
@@ -250,17 +278,23 @@ def run(
 
         if str(zenoh_config) not in SHIPPED_CONFIGS:
             raise UserError(f"--zenoh-config {zenoh_config}: no such file")
-    if video is not None:
-        check_video(video, speed)
-    elif speed != 1.0:
+    if video is None and speed != 1.0:
         raise UserError(f"--speed {speed}: is --video's playback speed; give --video too")
-    out, created = _out_folder(out)
+    out, created = _out_folder(out, force)
+    if video is not None:
+        try:
+            check_video(video, speed, force)  # before the robot moves; the film may go in the run's folder
+        except UserError:
+            _unmake(out, created)
+            raise
     log_path, plot_path = out / LOG, out / PLOT
 
     introspect = getattr(ctl, "introspect", None)
     odometer = Odometer()
+    odometry = OdometryCheck()
     trajectory = _Trajectory()
     last = {"t": 0.0, "steps": 0}
+    ended = {"by": None}
     status = None
     failure: BaseException | None = None
     try:
@@ -272,19 +306,34 @@ def run(
         _unmake(out, created)  # a robot that cannot be opened leaves nothing behind
         raise
     has_pose, has_poses = hasattr(bot, "pose"), hasattr(bot, "poses")
+    supervised = bot.status() is not None  # a sim, or a served sim: it ends the run itself
+    limit = max_time if max_time is not None or supervised else UNSUPERVISED_MAX_TIME_S
+    limit_note = " (the default without a supervisor: the paper's time limit)" if max_time is None else ""
     what = controller.value + (f" ({ablation.value})" if controller is ControllerKind.ais else
                                f" {source}" if controller is ControllerKind.robot else "")
     try:
+        for previous in _previous_run(out):  # only with --force: _out_folder refused them otherwise
+            previous.unlink()
         log = LineLog(log_path)  # a new file: never over another run's log
     except OSError as err:
         bot.close()
         raise UserError(f"--out {out}: cannot write {LOG} ({reason(err)})") from None
 
-    def on_step(t, sensed, speeds):
+    def on_step(t, sensed, speeds) -> bool:
         poses = (bot.poses if has_poses else (bot.pose,)) if has_pose else None
         record = step_record(t, sensed, speeds, poses, bot.status())
-        if sensed.odometry is not None:
-            record["odometry_pose"] = [round(v, 4) for v in odometer.update(sensed.odometry)]
+        verdict = odometry.last
+        if verdict is not None:  # the robot reports wheel steps: the reading's, and whether they are possible
+            record["odometry"] = list(odometry.reported)
+            record["odometry_implausible"] = verdict.impossible
+            if verdict.impossible and odometry.flagged == 1:
+                _say(f"step {last['steps']} (t {t:.1f} s): the wheels' step counters moved {verdict.change} steps "
+                     f"where the commanded speeds allow at most ({verdict.allowed[0]:.0f}, "
+                     f"{verdict.allowed[1]:.0f}); readings like it are flagged (odometry_implausible in {LOG}) "
+                     "and not taken as motion")
+        if verdict is not None:  # an impossible reading's is the last known pose: it is left out
+            pose = odometer.update(sensed.odometry) if sensed.odometry is not None else odometer.pose
+            record["odometry_pose"] = [round(v, 4) for v in pose]
         if introspect is not None:
             record |= introspect()
         log.write(_json_line(record, last["steps"]))  # a whole line at once: a crash loses no finished step
@@ -292,6 +341,10 @@ def run(
         last["t"] = t
         if has_pose:
             trajectory.add(bot.pose[:2])
+        if log.size >= MAX_LOG_BYTES:
+            ended["by"] = "log_bound"
+            return True
+        return False
 
     try:
         print(f"seedtool run: {what} on {robot}, seed {seed}; log in {out}", file=sys.stderr, flush=True)
@@ -299,7 +352,9 @@ def run(
                          seeds=None if seed_path is None else str(seed_path),
                          config=None if config is None else str(config))
         write_atomic(out / HEADER, json.dumps(header))  # WriteFailed on a full disk: the robot stops first
-        status = loop_run(bot, ctl, max_time=max_time, on_step=on_step)
+        status = loop_run(bot, ctl, max_time=limit, on_step=on_step, odometry=odometry)
+        if ended["by"] is None:
+            ended["by"] = "supervisor" if status is not None and status.done else "max_time"
     except BaseException as err:  # Ctrl-C, SIGTERM, a lost link, a full disk: the summary still follows
         failure = err
     finally:
@@ -310,8 +365,10 @@ def run(
             status = bot.status()  # the supervisor's view so far, where there is one (no I/O)
         except Exception:
             status = None
+    if failure is not None:
+        ended["by"] = "interrupted" if isinstance(failure, KeyboardInterrupt) else "error"
     plotted = _plot(bot, plot_path, trajectory.points)
-    filmed = _film(out, video, speed) if video is not None else None
+    filmed, film_failure = _film(out, video, speed) if video is not None else (None, None)
 
     completed = bool(status and status.completed)
     time_s = status.time_s if status else last["t"]
@@ -329,6 +386,9 @@ def run(
         "failures": getattr(ctl, "failures", None),
         "group_resets": getattr(ctl, "group_resets", None),
         "steps": last["steps"],
+        "ended_by": ended["by"],
+        "max_time_s": limit,
+        "odometry_implausible": odometry.flagged if odometry.last is not None else None,
         "interrupted": isinstance(failure, KeyboardInterrupt),
         "error": None if failure is None or isinstance(failure, KeyboardInterrupt) else describe(failure),
         "controller": controller.value,
@@ -346,9 +406,10 @@ def run(
         "video": filmed,
     }
     try:
-        _summary(result, status, what, as_json)
+        _summary(result, status, what, as_json, limit_note)
     except OSError as err:  # stdout on a full disk
         failure = failure or WriteFailed.of("stdout", err)
+    failure = failure or film_failure  # a film the disk refused: exit 1, after the summary
     if failure is not None:
         raise failure
 
@@ -364,7 +425,7 @@ def _stop(bot) -> None:
             pass
 
 
-def _summary(result: dict, status, what: str, as_json: bool) -> None:
+def _summary(result: dict, status, what: str, as_json: bool, limit_note: str = "") -> None:
     if as_json:
         typer.echo(json.dumps(result))
         return
@@ -384,6 +445,13 @@ def _summary(result: dict, status, what: str, as_json: bool) -> None:
         q = "-" if result["q"] is None else f"{result['q']:.1f}"
         typer.echo(f"  collisions {result['collisions']}, doors {result['doors']}, q {q}, stalls {result['stalls']} "
                    f"({result['stalled_s']:.1f} s)")
+    if result["ended_by"] == "max_time":
+        typer.echo(f"  stopped at --max-time {result['max_time_s']:g} s{limit_note}")
+    elif result["ended_by"] == "log_bound":
+        typer.echo(f"  stopped: {LOG} reached its bound of {MAX_LOG_BYTES // 2**20} MiB")
+    if result["odometry_implausible"]:
+        typer.echo(f"  odometry: {result['odometry_implausible']} of {result['steps']} readings impossible for "
+                   "the commanded speeds (flagged, not taken as motion)")
     if result["switches"] is not None:
         typer.echo(f"  antibody switches {result['switches']}, recruitments from other groups "
                    f"{result['recruitments']}, failures {result['failures']}, group resets {result['group_resets']}")

@@ -7,14 +7,14 @@ from pathlib import Path
 
 import typer
 
-from seeds.errors import UserError
-from seeds.files import reason
+from seeds.files import FORCE_HELP, check_output
 
 
 def world(
     name: str = typer.Argument("world1", help="A built-in world (world1, world2, ...) or a .toml file."),
     png: Path | None = typer.Option(None, "--png", help="Write the top view (walls, doors, markers, obstacles, start, finish) here."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as one JSON object."),
+    force: bool = typer.Option(False, "--force", help=FORCE_HELP),
 ) -> None:
     """Check a world file (every problem is named) and optionally draw its map."""
     from sim.world import load_world
@@ -23,10 +23,8 @@ def world(
     if png is not None:
         from sim.draw import draw_map
 
-        try:
-            draw_map(w, png)
-        except OSError as err:
-            raise UserError(f"--png {png}: cannot write ({reason(err)})") from None
+        check_output(png, "--png", force)
+        draw_map(w, png)  # atomic; WriteFailed (exit 1) if the disk refuses it
     info = {"name": w.name, "file": w.source, "rooms": len(w.rooms), "doors": len(w.doors), "markers": len(w.markers),
             "obstacles": len(w.obstacles), "dummies": len(w.dummies), "criteria": w.criteria,
             "png": str(png) if png else None}

@@ -11,10 +11,13 @@ activation, reward, event).
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import itertools
 import math
 import os
 import struct
+import sys
 import tempfile
 from collections.abc import Iterable
 from pathlib import Path
@@ -24,6 +27,8 @@ import numpy as np
 
 from seeds.antigens import ANTIGEN_NAMES, COLLISION_THRESHOLD, OBSTACLE_THRESHOLD, Antigen
 from seeds.behaviours import ATTRIBUTES
+from seeds.errors import WriteFailed
+from seeds.files import temp_prefix
 from seeds.seedfile import ANTIBODIES_PER_ANTIGEN
 from seeds.vision import CAMERA_FOV_RAD, CAMERA_WIDTH
 from sim import epuck
@@ -290,7 +295,8 @@ def _text(img, text: str, at, colour, scale: float = 0.45) -> None:
 def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: float) -> tuple[Path, int]:
     """Write BGR frames (all of one size) to path as MP4 (OpenCV's VideoWriter), or as an animated GIF if
     path ends in .gif or no MP4 codec opens (then at path with .gif): (the path written, frames).
-    Atomic: the file appears complete or not at all."""
+    Atomic: the file appears complete (an MP4 is decoded back: every frame there) or not at all, and a
+    file of that name is replaced only by a complete one; WriteFailed when the disk refuses a write."""
     path = Path(path)
     kind = "gif" if path.suffix.lower() == ".gif" else "mp4"
     frames = iter(frames)
@@ -298,7 +304,7 @@ def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: floa
     if first is None:
         raise ValueError("no frames to write")
     height, width = first.shape[:2]
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".mp4" if kind == "mp4" else ".gif")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=temp_prefix(path), suffix=f".{kind}")
     os.close(fd)
     try:
         writer = _Mp4(tmp, fps, (width, height)) if kind == "mp4" else None
@@ -313,26 +319,71 @@ def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: floa
                 n += 1
         finally:
             writer.close()
+        if isinstance(writer, _Mp4):
+            _check_mp4(tmp, n)
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; a saved file is not
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(err, OSError) and not isinstance(err, WriteFailed):
+            raise WriteFailed.of(path, err) from None
         raise
     return path, n
 
 
+@contextlib.contextmanager
+def _quiet():
+    """OpenCV's warnings and FFmpeg's own messages (written to stderr's descriptor) kept off stderr."""
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+    sys.stderr.flush()
+    saved, devnull = os.dup(2), os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 2)
+    try:
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
+        cv2.utils.logging.setLogLevel(level)
+
+
+def _check_mp4(tmp: str, frames: int) -> None:
+    """The MP4 decoded back: OSError unless it holds every frame (OpenCV's writer loses a refused write
+    and writes on; a file cut short has no index, or fewer frames)."""
+    with _quiet():
+        cap = cv2.VideoCapture(tmp)
+        try:
+            found = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if cap.isOpened() else 0
+            last = found == frames and cap.set(cv2.CAP_PROP_POS_FRAMES, frames - 1) and cap.read()[0]
+        finally:
+            cap.release()
+    if not last:
+        raise OSError(errno.EIO, f"the film came out incomplete, {max(found, 0)} of {frames} frames readable; "
+                      "is the disk full?")
+
+
 class _Mp4:
     def __init__(self, path: str, fps: float, size: tuple[int, int]):
-        self._w = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*FOURCC), fps, size)
+        with _quiet():
+            self._w = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*FOURCC), fps, size)
         self.ok = self._w.isOpened()
 
     def write(self, frame: np.ndarray) -> None:
-        self._w.write(frame)
+        level = cv2.utils.logging.getLogLevel()
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)  # "Failed to write frame", per frame
+        try:
+            written = self._w.write(frame)
+        finally:
+            cv2.utils.logging.setLogLevel(level)
+        if written is False:  # OpenCV 5 says so; OpenCV 4 returns None, and _check_mp4 finds it
+            raise OSError(errno.EIO, "the encoder could not write a frame; is the disk full?")
 
     def close(self) -> None:
-        self._w.release()
+        with _quiet():
+            self._w.release()
 
 
 # GIF: a fixed palette (the 6 x 6 x 6 colour cube) so that frames stream to the file one by one, each

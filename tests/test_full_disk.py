@@ -128,3 +128,38 @@ def test_a_full_disk_ends_an_experiment_in_one_line_with_every_stored_result_who
     stored = {run: {p.relative_to(tmp_path / run): json.loads(p.read_text())["result"]
                     for p in sorted((tmp_path / run / "results").rglob("*.json"))} for run in ("full", "room")}
     assert len(stored["full"]) == 2 and stored["full"] == stored["room"]
+
+
+def _hidden(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.rglob(".*"))
+
+
+def test_a_film_the_disk_cuts_short_is_absent_and_leaves_its_namesake_untouched(tmp_path, monkeypatch):
+    """The issue's `(ulimit -f 50; seedtool replay RUN --video x.mp4)`: exit 0, "0.05 MB", and a corrupt
+    MP4 (no moov atom, 0 frames) in place of a good film of the same name. Now: exit 1 in one line, the
+    good film byte for byte as it was, no film of a new name, no temporary file."""
+    from test_video import decoded
+
+    monkeypatch.chdir(tmp_path)
+    assert cli("run", "--controller", "hand", "--max-time", "20", "--out", "r").code == 0
+    assert cli("replay", "r", "--video", "x.mp4").code == 0  # every step a frame: about 0.7 MB
+    good = (tmp_path / "x.mp4").read_bytes()
+    steps = len((tmp_path / "r" / "steps.jsonl").read_text().splitlines())
+    assert len(decoded(tmp_path / "x.mp4")) == steps
+    limit = 50 * 1024
+    one_error_line(limited(["replay", "r", "--video", "x.mp4", "--force"], limit, cwd=tmp_path), "x.mp4")
+    assert (tmp_path / "x.mp4").read_bytes() == good
+    one_error_line(limited(["replay", "r", "--video", "new.mp4"], limit, cwd=tmp_path), "new.mp4")
+    assert not (tmp_path / "new.mp4").exists() and _hidden(tmp_path) == []
+
+
+def test_run_video_on_a_full_disk_exits_1_after_its_summary_with_no_film(tmp_path):
+    """`run --video` said "video x.mp4" of the same corrupt film. The log (about 30 KiB) fits, the film
+    (about 0.7 MB at real time) does not: the summary, then one line, exit 1."""
+    proc = limited(["run", "--controller", "hand", "--max-time", "20", "--json", "--out", "o", "--video", "o.mp4"],
+                   100 * 1024, cwd=tmp_path)
+    one_error_line(proc, "o.mp4")
+    summary = json.loads(proc.stdout)
+    assert summary["video"] is None and summary["error"] is None and summary["steps"] == 105
+    assert len((tmp_path / "o" / "steps.jsonl").read_text().splitlines()) == 105
+    assert not (tmp_path / "o.mp4").exists() and _hidden(tmp_path) == []

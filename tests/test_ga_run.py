@@ -258,9 +258,10 @@ def test_every_evolve_option_is_checked_before_any_work(tmp_path, monkeypatch):
 
 def test_an_unwritable_export_is_one_line(runs, tmp_path):
     (tmp_path / "afile").write_text("not a folder")
-    for target in (tmp_path / "afile" / "x.seed.json", Path("/proc/x.seed.json"), Path("/proc/x.seed.msgpack")):
+    for target, words in ((tmp_path / "afile" / "x.seed.json", "no folder"), (Path("/proc/x.seed.json"), "cannot write"),
+                          (Path("/proc/x.seed.msgpack"), "cannot write")):
         outcome = cli("export", str(runs["one"]), "-o", str(target))
-        assert outcome.refused_in_one_line() and "cannot write" in outcome.err, (target, outcome)
+        assert outcome.refused_in_one_line() and words in outcome.err, (target, outcome)
 
 
 def _descendants(pid: int) -> set[int]:

@@ -139,17 +139,34 @@ def test_a_closed_door_is_drawn_once_the_robot_is_clear_of_it():
     assert np.array_equal(beyond[at[1], at[0]], door_bgr) and np.array_equal(back[at[1], at[0]], door_bgr)
 
 
-def test_a_failing_video_leaves_the_summary_and_the_log(tmp_path, monkeypatch):
+def test_a_film_the_disk_refuses_leaves_the_summary_and_the_log_and_exits_1(tmp_path, monkeypatch):
     def broken(*args, **kw):
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr("sim.video.write_video", broken)
     monkeypatch.chdir(tmp_path)
     outcome = cli("run", "--controller", "hand", "--json", "--out", "o", "--max-time", "5", "--video", "o.mp4")
-    assert outcome.code == 0, outcome
+    assert outcome.code == 1, outcome
     summary = json.loads(outcome.out)
     assert summary["video"] is None and summary["steps"] == len(steps(tmp_path / "o"))
-    assert "seedtool run: no video (--video o.mp4: cannot write (No space left on device))" in outcome.err
+    assert [line for line in outcome.err.splitlines() if line.startswith("seedtool: ")] == \
+        ["seedtool: error: cannot write o.mp4 (No space left on device)"]
+
+
+def test_an_mp4_that_does_not_decode_whole_is_refused(tmp_path):
+    """OpenCV 4's writer says nothing of a refused write (OpenCV 5 returns False, tests/test_full_disk.py):
+    the MP4 is decoded back before it takes its name."""
+    from sim.video import _check_mp4, write_video
+
+    frames = [np.full((64, 96, 3), 40 * k, np.uint8) for k in range(6)]
+    path, n = write_video(tmp_path / "f.mp4", iter(frames), 5.0)
+    assert n == 6 and len(decoded(path)) == 6
+    _check_mp4(str(path), 6)  # whole
+    data = path.read_bytes()
+    for bad, frames_said in ((data[: len(data) // 2], 6), (data, 7)):
+        (tmp_path / "bad.mp4").write_bytes(bad)
+        with pytest.raises(OSError, match="incomplete"):
+            _check_mp4(str(tmp_path / "bad.mp4"), frames_said)
 
 
 def _run_dir(tmp_path: Path, lines: list[str]) -> Path:
@@ -208,3 +225,75 @@ def test_replay_of_what_is_not_a_run_is_refused(tmp_path, monkeypatch):
     (run / "run.json").write_text(json.dumps({"format": "seedtool.run", "period_s": 0.192, "world": None}))
     outcome = cli("replay", "r")
     assert outcome.refused_in_one_line() and "the run has no world" in outcome.err, outcome
+
+
+LONG = "v" * 300  # a name no file system takes (ENAMETOOLONG)
+
+
+@pytest.mark.parametrize("video, words", [("/sys/kernel/x.mp4", "cannot write in /sys/kernel"),
+                                          (f"{LONG}.mp4", "the name is 304 bytes long"),
+                                          (f"{LONG}/x.mp4", "File name too long")])
+def test_run_refuses_a_film_it_cannot_write_before_the_robot_moves(tmp_path, monkeypatch, video, words):
+    """Before, `--video /sys/kernel/x.mp4` drove the robot through a whole run (over WiFi, 5 s), then
+    said "no video", exit 0; a 300-character name raised ENAMETOOLONG, in `run` before the robot moved."""
+    from bridge.mock_wifi import MockWifi
+    from test_serial import ToyRobot
+
+    monkeypatch.chdir(tmp_path)
+    toy = ToyRobot()
+    with MockWifi(toy) as mock:
+        outcome = cli("run", "--robot", f"wifi:{mock.url}", "--controller", "hand", "--max-time", "5", "--out", "o",
+                      "--video", video)
+        assert outcome.refused_in_one_line() and words in outcome.err, outcome
+        assert mock.wait_event("connected", 0.5) is None and toy.steps == 0  # never connected, never stepped
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # the run's folder is not left behind
+
+
+@pytest.mark.parametrize("args, words", [(("--video", f"{LONG}.gif"), "the name is 304 bytes long"),
+                                         (("--video", "/sys/kernel/x.mp4"), "cannot write in /sys/kernel"),
+                                         (("--speed", "1e-6"), "--speed 1e-06: must be from 0.01"),
+                                         (("--speed", "1e300"), "must be from 0.01 to 1000")])
+def test_replay_refuses_a_name_a_place_or_a_speed_it_cannot_film_in_one_line(tmp_path, monkeypatch, args, words):
+    """A 300-character name (ENAMETOOLONG) and --speed 1e-6 (OverflowError in the GIF's frame delays) were
+    tracebacks."""
+    monkeypatch.chdir(tmp_path)
+    _run_dir(tmp_path, [STEP % (0, ', "pose": [1, 2, 3]')])
+    outcome = cli("replay", "r", *(args if args[0] == "--video" else ("--video", "v.gif", *args)))
+    assert outcome.refused_in_one_line() and words in outcome.err, outcome
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+
+
+def test_a_pose_far_outside_any_world_is_refused_naming_its_line(tmp_path, monkeypatch):
+    """x = 1e8 raised cv2.error from the drawing."""
+    monkeypatch.chdir(tmp_path)
+    _run_dir(tmp_path, [STEP % (0, ', "pose": [0.3, 1, 0]'), STEP % (0.192, ', "pose": [1e8, 1, 0]')])
+    outcome = cli("replay", "r", "--video", "v.mp4")
+    assert outcome.refused_in_one_line() and "line 2: pose" in outcome.err and "within 10000 m" in outcome.err
+
+
+def test_every_output_file_that_exists_is_refused_without_force_and_replaced_whole_with_it(tmp_path, monkeypatch):
+    """One rule (README, *Output files*): before, `export -o EXISTING` wrote over it silently while
+    `calibrate` refused, and a film replaced its namesake."""
+    monkeypatch.chdir(tmp_path)
+    assert cli("run", "--controller", "hand", "--max-time", "3", "--out", "o", "--video", "o.mp4").code == 0
+    films = {"o.mp4": (tmp_path / "o.mp4").read_bytes()}
+    for args, name in ((("replay", "o", "--video", "o.mp4"), "o.mp4"), (("replay", "o"), "o/run.mp4"),
+                       (("world", "world1", "--png", "o.mp4"), "o.mp4"),
+                       (("run", "--controller", "hand", "--max-time", "3", "--out", "p", "--video", "o.mp4"), "o.mp4")):
+        if name not in films:
+            assert cli(*args).code == 0
+            films[name] = (tmp_path / name).read_bytes()
+        before = sorted(p.name for p in tmp_path.rglob("*"))
+        outcome = cli(*args)
+        assert outcome.refused_in_one_line() and "exists; give --force" in outcome.err, (args, outcome)
+        assert sorted(p.name for p in tmp_path.rglob("*")) == before and (tmp_path / name).read_bytes() == films[name]
+    outcome = cli("run", "--controller", "hand", "--max-time", "3", "--out", "o")
+    assert outcome.refused_in_one_line() and "holds a previous run (run.json); give --force" in outcome.err
+    outcome = cli("run", "--controller", "hand", "--seed", "5", "--max-time", "6", "--out", "o", "--video", "o.mp4",
+                  "--force", "--json")
+    assert outcome.code == 0, outcome
+    assert json.loads((tmp_path / "o" / "run.json").read_text())["seed"] == 5 and len(steps(tmp_path / "o")) == 32
+    assert len(decoded(tmp_path / "o.mp4")) == 32  # the new run's film, whole
+    assert cli("replay", "o", "--video", "o.mp4", "--speed", "2", "--force").code == 0
+    assert len(decoded(tmp_path / "o.mp4")) == 16
+    assert not [p for p in tmp_path.rglob(".*")]  # no temporary file left
