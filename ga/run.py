@@ -84,7 +84,7 @@ def _evolve(run_dir: Path, workers: int, resume: bool, command: str, display: bo
         rng.bit_generator.state = rng_state
     write_atomic(run_dir / EVENTS, "".join(json.dumps(h) + "\n" for h in history))
     total = max_generations(config.generations)
-    view = Display(total, enabled=display)
+    view = Display(total, enabled=display, reeval_episodes=FINAL_FIVE * config.reeval)
     if gen is not None:
         view.note(f"resuming {run_dir} after generation {gen.n}")
 
@@ -112,14 +112,16 @@ def _evolve(run_dir: Path, workers: int, resume: bool, command: str, display: bo
                 history.append(record)
                 save_checkpoint(run_dir, config, gen, rng.bit_generator.state, history)
                 events.write(json.dumps(record) + "\n")
-                view.generation(record, wall, sim_s)
+                view.generation(record, wall, sim_s, len(tasks) * config.eval_repeats)
             reevals = None
             if config.reeval:
-                view.note(f"re-evaluating the final five on {config.reeval} fresh episodes each")
                 genomes = [gen.genomes[p][i] for p, i in gen.ranked()[:FINAL_FIVE]]
-                reevals = reevaluate.summaries(
-                    evaluator.map(reevaluate.tasks(config.seed, genomes, config.reeval, config.collision_rule)),
-                    len(genomes))
+                tasks = reevaluate.tasks(config.seed, genomes, config.reeval, config.collision_rule)
+                view.reevaluating(config.reeval, len(tasks))
+                began = time.perf_counter()
+                results = evaluator.map(tasks, on_result=view.advance)
+                view.reevaluated(time.perf_counter() - began, sum(r.time_s for r in results))
+                reevals = reevaluate.summaries(results, len(genomes))
             sf = final_seedfile(config, gen, history[-1], rng, manifest, reevals)
             seedfile.save(sf, run_dir / SEED_FILE)
             seedfile.save(sf, run_dir / SEED_TWIN)

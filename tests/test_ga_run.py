@@ -379,3 +379,29 @@ def test_the_final_five_are_re_evaluated_reproducibly_from_the_seed(tmp_path):
     assert [e["episodes"] for e in manifest["result"]["reeval"]] == [3] * 5
     _evolve(world, tmp_path / "c", 1, generations=1, reeval=3, seed=4)
     assert _content(tmp_path / "c" / rundir.SEED_FILE)["robots"] != a["robots"]
+
+
+def test_the_re_evaluation_says_what_it_does_and_the_eta_counts_it(tmp_path, monkeypatch, capsys):
+    """Before, `evolve` went silent for the re-evaluation of the final five (about 140 s on its defaults)
+    and its first ETA (26 min for a 7 min run) counted neither it nor a warm-up generation apart."""
+    from ga.display import Display
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "sealed.toml").write_text(SEALED)
+    outcome = cli("evolve", "--world", "sealed.toml", *ARGS, "--workers", "1", "--out", "r")
+    assert outcome.code == 0, outcome
+    lines = outcome.out.splitlines()
+    gens = [k for k, line in enumerate(lines) if line.startswith("gen ")]
+    first = lines[gens[0]]
+    assert "ETA <=" in first and "(1 generation to the cap + re-evaluation ~" in first, first
+    k = next(k for k, line in enumerate(lines) if line.startswith("re-evaluating the final five"))
+    assert k > gens[-1] and "on 2 fresh episodes each (10 episodes, about " in lines[k]
+    assert lines[k + 1].startswith("re-evaluated in ") and " speed " in lines[k + 1]
+
+    view = Display(total=10, reeval_episodes=200)  # a slow first generation (the workers starting), then 4 s ones
+    for n, wall in enumerate((40.0, 4.0, 4.0)):
+        record = {"generation": n, "criterion": None, "t_n": 1.0, "c_n": 1.0, "f_n": 1.0, "closest": 3,
+                  "closest_note": "-"}
+        view.generation(record, wall, 100.0, episodes=25)
+    assert view.reeval_s() == pytest.approx(200 * 4.0 / 25)  # the episodes' pace past the first generation
+    assert capsys.readouterr().out.splitlines()[-1].endswith("ETA <=1m00s (7 generations to the cap + re-evaluation ~32s)")
