@@ -118,6 +118,11 @@ def test_the_calibration_file_round_trips_and_bad_ones_are_refused(tmp_path):
     path.write_text("{")
     with pytest.raises(UserError, match="not valid JSON"):
         cal.load(path)
+    huge = json.loads(json.dumps(doc))
+    huge["sensors"][2]["samples"] = 10**400  # JSON integers have any number of digits: an OverflowError before
+    path.write_text(json.dumps(huge))
+    with pytest.raises(UserError, match=r"sensors\[2\].samples: an integer of about 400 digits is not a number"):
+        cal.load(path)
 
 
 def test_a_robot_away_from_any_wall_is_refused():
