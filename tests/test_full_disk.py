@@ -88,7 +88,7 @@ def test_a_full_disk_stops_the_robot_first_and_ends_the_run_in_one_line(kind, tm
 
 def _evolve_args(world: Path, out: Path) -> list[str]:
     return ["evolve", "--world", str(world), "--scheme", "single-5", "--generations", "1", "--seed", "3",
-            "--workers", "1", "--quiet", "--out", str(out)]
+            "--workers", "1", "--quiet", "--engine", "compiled", "--reeval", "2", "--out", str(out)]  # tests no engine
 
 
 def _content(run: Path) -> dict:

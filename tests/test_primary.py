@@ -106,7 +106,8 @@ def test_the_user_path_report_puts_the_network_beside_its_five_robots(tmp_path):
 @needs_reference
 def test_experiment_primary_runs_through_the_cli_and_resumes(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    args = ["experiment", "primary", "--repeats", "1", "--first-seed", "3", "--workers", "1", "-q", "--out", "p"]
+    args = ["experiment", "primary", "--repeats", "1", "--first-seed", "3", "--workers", "1", "-q", "--engine",
+            "compiled", "--out", "p"]  # the experiment's plumbing, on the fast engine (it tests no engine)
     first = cli(*args)
     assert first.code == 0, first.err
     report = (tmp_path / "p" / primary.REPORT).read_text()
