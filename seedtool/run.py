@@ -15,17 +15,16 @@ import typer
 from ais_runtime.controllers import AIS, HAND, ROBOT, VARIANTS, reference_seeds
 from seeds import MAX_SEED, __version__
 from seeds.errors import UserError, WriteFailed, describe
-from seeds.files import FORCE_HELP, LineLog, read_bounded, reason, write_atomic
+from seeds.files import read_bounded, reason
 from seeds.metrics import quality
 from seeds.robot import IR_PERIOD_S
 from seedtool.calibrate import CALIBRATION_HELP, calibrated, load_for
-from seedtool.replay import HEADER, LOG, check_video
+from seedtool.replay import check_video
 from seedtool.robots import ENGINE, ROBOT_HELP
+from seedtool.sinks import HEADER, LOG, PLOT, Film, RunLog, Stream, TrajectoryPlot
 from sim.supervisor import TIME_LIMIT_S
 
-PLOT = "trajectory.png"
 DEFAULT_SEED_WORLD = "world1"  # whose reference seeds run in a world that has none of its own
-MAX_PLOT_POINTS = 20_000  # our choice: the trajectory plot keeps at most this many points (a World 1 run has ~3500)
 # A robot without a supervisor (serial, WiFi, Pi-puck, a served real robot) has no finish line: unless
 # --max-time says otherwise its run ends at the paper's time limit (sim/supervisor.py TIME_LIMIT_S).
 UNSUPERVISED_MAX_TIME_S = TIME_LIMIT_S
@@ -131,41 +130,6 @@ def _unmake(folder: Path, created: Path | None) -> None:
             return
 
 
-def _json_line(record: dict, step: int) -> str:
-    """One strict JSON line: a non-finite number (a diverged network) ends the run with its place named."""
-    try:
-        return json.dumps(record, allow_nan=False) + "\n"
-    except ValueError:
-        bad = next((k for k, v in record.items() if _non_finite(v)), "?")
-        raise UserError(f"step {step} (t {record['t']} s): {bad} is not a finite number; the run stops "
-                        "(is the network config stable?)") from None
-
-
-def _non_finite(v) -> bool:
-    if isinstance(v, float):
-        return not math.isfinite(v)
-    if isinstance(v, list | tuple):
-        return any(_non_finite(e) for e in v)
-    return isinstance(v, dict) and any(_non_finite(e) for e in v.values())
-
-
-class _Trajectory:
-    """The mission robot's path for the plot, at most MAX_PLOT_POINTS points however long the run:
-    when full, every other point is dropped and only every second new one is kept from then on."""
-
-    def __init__(self) -> None:
-        self.points: list[tuple[float, float]] = []
-        self._stride, self._seen = 1, 0
-
-    def add(self, xy) -> None:
-        if self._seen % self._stride == 0:
-            self.points.append((float(xy[0]), float(xy[1])))
-            if len(self.points) >= MAX_PLOT_POINTS:
-                self.points = self.points[::2]
-                self._stride *= 2
-        self._seen += 1
-
-
 def _header(bot, **fields) -> dict:
     """run.json: what the run was, and the world file as the run loaded it, so that `seedtool replay`
     draws the run's own geometry whatever becomes of the file."""
@@ -181,46 +145,6 @@ def _header(bot, **fields) -> dict:
     return {"format": "seedtool.run", "version": 1, **fields, "tool_version": __version__,
             "created": datetime.now(timezone.utc).isoformat(timespec="seconds"), "period_s": IR_PERIOD_S,
             "world": None if world is None else {"name": world.name, "toml": text}}
-
-
-def _film(out: Path, video: Path, speed: float) -> tuple[str | None, WriteFailed | None]:
-    """Film the finished run from its log: (the film, None), or (None, the WriteFailed if the disk refused
-    it); a failure is a note, never the end of the summary."""
-    from seedtool.replay import film
-
-    try:
-        return film(out, video, speed)["video"], None
-    except WriteFailed as err:
-        return None, err  # the run ends with it, after the summary
-    except Exception as err:
-        _say(f"no video ({describe(err)})")
-        return None, None
-    except KeyboardInterrupt:
-        _say("no video (interrupted)")
-    return None, None
-
-
-def _say(text: str) -> None:
-    """A note on stderr, one line (a stderr that cannot be written says nothing)."""
-    try:
-        print(f"seedtool run: {text}", file=sys.stderr, flush=True)
-    except OSError:
-        pass
-
-
-def _plot(robot, path: Path, trajectory: list[tuple[float, float]]) -> bool:
-    """Draw the trajectory if there is a world and a path; a failure is a note, never the end of the summary."""
-    try:
-        world = getattr(robot, "world", None)
-        if world is None or not trajectory:
-            return False
-        from sim.draw import draw_map
-
-        draw_map(world, path, np.asarray(trajectory))
-        return True
-    except Exception as err:
-        print(f"seedtool run: no trajectory plot ({describe(err)})", file=sys.stderr)
-        return False
 
 
 def run(
@@ -247,7 +171,7 @@ def run(
                                       "or a shipped one: loopback (the default) or usrpwd (with a credentials "
                                       "file; docs/zenoh.md)."),
     calibration: Path = typer.Option(None, "--calibration", help=CALIBRATION_HELP),
-    video: Path = typer.Option(None, "--video", help="Also film the run from its log once the robot is closed: .mp4 "
+    video: Path = typer.Option(None, "--video", help="Also film the run as it goes: .mp4 "
                                "(an animated GIF where no codec is found) or .gif; as `seedtool replay` makes."),
     speed: float = typer.Option(1.0, "--speed", help="--video's playback speed, times real time."),
     force: bool = typer.Option(False, "--force", help="Write over a previous run in --out and an existing "
@@ -287,12 +211,10 @@ def run(
         except UserError:
             _unmake(out, created)
             raise
-    log_path, plot_path = out / LOG, out / PLOT
 
     introspect = getattr(ctl, "introspect", None)
     odometer = Odometer()
     odometry = OdometryCheck()
-    trajectory = _Trajectory()
     last = {"t": 0.0, "steps": 0}
     ended = {"by": None}
     status = None
@@ -314,10 +236,14 @@ def run(
     try:
         for previous in _previous_run(out):  # only with --force: _out_folder refused them otherwise
             previous.unlink()
-        log = LineLog(log_path)  # a new file: never over another run's log
-    except OSError as err:
+        run_log = RunLog(out)
+        stream = Stream([run_log, TrajectoryPlot(out / PLOT, getattr(bot, "world", None))]
+                        + ([Film(video, speed, out)] if video is not None else []))
+    except BaseException as err:
         bot.close()
-        raise UserError(f"--out {out}: cannot write {LOG} ({reason(err)})") from None
+        if isinstance(err, OSError) and not isinstance(err, WriteFailed):
+            raise UserError(f"--out {out}: cannot replace the previous run ({reason(err)})") from None
+        raise
 
     def on_step(t, sensed, speeds) -> bool:
         poses = (bot.poses if has_poses else (bot.pose,)) if has_pose else None
@@ -327,31 +253,28 @@ def run(
             record["odometry"] = list(odometry.reported)
             record["odometry_implausible"] = verdict.impossible
             if verdict.impossible and odometry.flagged == 1:
-                _say(f"step {last['steps']} (t {t:.1f} s): the wheels' step counters moved {verdict.change} steps "
-                     f"where the commanded speeds allow at most ({verdict.allowed[0]:.0f}, "
-                     f"{verdict.allowed[1]:.0f}); readings like it are flagged (odometry_implausible in {LOG}) "
-                     "and not taken as motion")
-        if verdict is not None:  # an impossible reading's is the last known pose: it is left out
+                stream.note(f"step {last['steps']} (t {t:.1f} s): the wheels' step counters moved {verdict.change} "
+                            f"steps where the commanded speeds allow at most ({verdict.allowed[0]:.0f}, "
+                            f"{verdict.allowed[1]:.0f}); readings like it are flagged (odometry_implausible in "
+                            f"{LOG}) and not taken as motion")
+            # an impossible reading's pose is the last known one: it is left out
             pose = odometer.update(sensed.odometry) if sensed.odometry is not None else odometer.pose
             record["odometry_pose"] = [round(v, 4) for v in pose]
         if introspect is not None:
             record |= introspect()
-        log.write(_json_line(record, last["steps"]))  # a whole line at once: a crash loses no finished step
+        stream.step(record)
         last["steps"] += 1
         last["t"] = t
-        if has_pose:
-            trajectory.add(bot.pose[:2])
-        if log.size >= MAX_LOG_BYTES:
+        if run_log.size >= MAX_LOG_BYTES:
             ended["by"] = "log_bound"
             return True
         return False
 
     try:
         print(f"seedtool run: {what} on {robot}, seed {seed}; log in {out}", file=sys.stderr, flush=True)
-        header = _header(bot, robot=robot, controller=controller.value, ablation=ablation.value, seed=seed,
-                         seeds=None if seed_path is None else str(seed_path),
-                         config=None if config is None else str(config))
-        write_atomic(out / HEADER, json.dumps(header))  # WriteFailed on a full disk: the robot stops first
+        stream.start(_header(bot, robot=robot, controller=controller.value, ablation=ablation.value, seed=seed,
+                             seeds=None if seed_path is None else str(seed_path),
+                             config=None if config is None else str(config)))
         status = loop_run(bot, ctl, max_time=limit, on_step=on_step, odometry=odometry)
         if ended["by"] is None:
             ended["by"] = "supervisor" if status is not None and status.done else "max_time"
@@ -359,16 +282,12 @@ def run(
         failure = err
     finally:
         _stop(bot)  # the motors first: nothing before it can fail
-        log.close()
     if failure is not None:
+        ended["by"] = "interrupted" if isinstance(failure, KeyboardInterrupt) else "error"
         try:
             status = bot.status()  # the supervisor's view so far, where there is one (no I/O)
         except Exception:
             status = None
-    if failure is not None:
-        ended["by"] = "interrupted" if isinstance(failure, KeyboardInterrupt) else "error"
-    plotted = _plot(bot, plot_path, trajectory.points)
-    filmed, film_failure = _film(out, video, speed) if video is not None else (None, None)
 
     completed = bool(status and status.completed)
     time_s = status.time_s if status else last["t"]
@@ -401,15 +320,21 @@ def run(
         "calibration": None if calibration is None else str(calibration),
         "seed": seed,
         "tool_version": __version__,
-        "log": str(log_path),
-        "plot": str(plot_path) if plotted else None,
-        "video": filmed,
+        "log": str(out / LOG),
+        "plot": None,
+        "video": None,
     }
+    try:
+        result |= stream.close(result)  # the film and the plot are finished here, the robot stopped
+    except BaseException as err:
+        failure = failure or err
     try:
         _summary(result, status, what, as_json, limit_note)
     except OSError as err:  # stdout on a full disk
         failure = failure or WriteFailed.of("stdout", err)
-    failure = failure or film_failure  # a film the disk refused: exit 1, after the summary
+    # a file the disk refused (a film, the plot) was dropped with a note and the run went on; it ends
+    # the command with exit 1, after the summary
+    failure = failure or next((err for err in stream.dropped if isinstance(err, WriteFailed)), None)
     if failure is not None:
         raise failure
 
