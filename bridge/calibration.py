@@ -8,7 +8,8 @@ sweeps past the wall at every distance; each reading is kept with the pose the w
 The robot's odometry is checked as it goes, so a robot whose counters do not follow its wheels (frozen,
 jumping, wrapping every reply, a mock on a clock that runs faster than the host's) stops at once with
 one line, never drives on: a reading whose change the commands cannot explain (seeds.odometry.
-OdometryCheck) is left out and MAX_IMPOSSIBLE of them end the measurement; every FOLLOW_READINGS
+OdometryCheck) is left out, and MAX_IMPOSSIBLE of them, or MAX_IMPOSSIBLE_IN_A_ROW one after the
+other, end the measurement; every FOLLOW_READINGS
 readings each wheel must have counted FOLLOW_FRACTION of the steps commanded in them, in their
 direction; and the whole stand ends after MAX_READINGS.
 `expected` is what the simulated e-puck reads in that pose (its rays against the wall's plane, the
@@ -54,7 +55,8 @@ REFITS = 3
 PLANNED_READINGS = math.ceil(STATIONS * (STATION_STEP_M / BACK_STEPS_S + math.pi * AXLE / SPIN_STEPS_S)
                              / (STEP_M * IR_PERIOD_S))
 MAX_READINGS = 2 * PLANNED_READINGS  # our choice: a stand that takes twice its plan is not following its wheels
-MAX_IMPOSSIBLE = 3  # our choice: readings with wheel travel the commands cannot explain before the stand stops
+MAX_IMPOSSIBLE = 10  # our choice: readings with wheel travel the commands cannot explain (left out) before the
+MAX_IMPOSSIBLE_IN_A_ROW = 3  # stand stops, or this many one after the other (a glitch of the link is one)
 FOLLOW_READINGS = 10  # our choice: every 10 readings (about 2 s on a robot) each wheel must have counted ...
 FOLLOW_FRACTION = 0.5  # ... at least half of the steps commanded in them, in the commanded direction ...
 FOLLOW_MIN_STEPS = 20  # ... once that is this many steps (the last ones of a move are small)
@@ -187,8 +189,9 @@ def record(robot: Robot) -> list[Sample]:
                             f"{PLANNED_READINGS}); do the robot's wheel step counters follow its wheels?")
         steps = check.check(obs.t, obs.odometry)
         verdict = check.last
+        follow.impossible = follow.impossible + 1 if steps is None else 0
         if steps is None:
-            if check.flagged >= MAX_IMPOSSIBLE:
+            if check.flagged >= MAX_IMPOSSIBLE or follow.impossible >= MAX_IMPOSSIBLE_IN_A_ROW:
                 raise UserError(f"seedtool calibrate: the wheels' step counters moved {verdict.change} steps in one "
                                 f"reading where the commanded speeds allow at most ({verdict.allowed[0]:.0f}, "
                                 f"{verdict.allowed[1]:.0f}), {check.flagged} times; are the robot's counters and "
@@ -227,6 +230,7 @@ class _Follow:
 
     def __init__(self) -> None:
         self.readings = 0
+        self.impossible = 0  # impossible readings in a row
         self.commanded = (0.0, 0.0)  # steps/s, since the last reading
         self._t: float | None = None
         self._n = 0

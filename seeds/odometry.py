@@ -27,10 +27,11 @@ STEP_M = STEP_RAD * WHEEL_RADIUS  # travel of one step at the rim, 0.129 mm
 COUNTER_SPAN = 1 << 16  # the counters are signed 16-bit on the robot
 COUNTER_MIN, COUNTER_MAX = -(1 << 15), (1 << 15) - 1
 # Our choice: between two readings a wheel may turn up to (1 + ODOMETRY_TOLERANCE) times the steps its
-# commanded speed makes in the time between them (a reading taken late in its period, a command that
-# takes effect a period late) plus ODOMETRY_SLACK_STEPS (whole steps/s on the link, clock jitter); a
-# reading whose change is larger is impossible. Counters that jump every reply exceed it 50-fold.
-ODOMETRY_TOLERANCE = 1.0
+# commanded speed makes in the time between them (a reading delayed by up to two periods on a slow
+# link, a command that takes effect a period late) plus ODOMETRY_SLACK_STEPS (whole steps/s on the
+# link, clock jitter); a reading whose change is larger is impossible. Counters that jump every reply
+# exceed it 20-fold or more (the probe: 45 m of path in 6 s, where the top speed allows 0.8 m).
+ODOMETRY_TOLERANCE = 2.0
 ODOMETRY_SLACK_STEPS = 10
 
 

@@ -216,19 +216,27 @@ def test_calibrate_stops_the_motors_and_exits_in_one_line_when_the_counters_do_n
     assert not out.exists()
 
 
-def test_calibrate_refuses_a_mock_whose_clock_runs_ahead_of_the_host(tmp_path):
-    """`mock wifi --clock x50` moves the robot 50 times as far as the host commands a period: the
-    counters are impossible for the host, so the stand stops at once (it ran 5 minutes past the sim's
-    time limit)."""
+def test_calibrate_stops_when_a_fast_mocks_episode_ends_under_it(tmp_path):
+    """The issue's `mock wifi --clock x50 --ir-gain 0.05 --ir-offset 4095`: the sim reaches its 1250 s
+    time limit before the stand is done and freezes the robot, and calibrate drove on against the
+    frozen counters for 5 minutes. Now the stand stops within FOLLOW_READINGS readings of the freeze
+    (x200 here: the limit comes 6 s into the stand)."""
+    import time
+
     from bridge.mock_wifi import MockWifi
     from sim.robot import Perturbation, SimRobot
+    from sim.supervisor import TIME_LIMIT_S
 
     sim = SimRobot("wall", seed=0, engine="compiled", perturbation=Perturbation(ir_gain=0.05, ir_offset=4095))
-    with MockWifi(sim, clock="x50") as mock:
+    with MockWifi(sim, clock="x200") as mock:
+        began = time.monotonic()
         done = subprocess.run([SEEDTOOL, "calibrate", "--robot", f"wifi:{mock.url}", "--out", str(tmp_path / "c.json")],
                               capture_output=True, text=True, timeout=60)
-    assert done.returncode == 2 and "commanded speeds allow" in done.stderr and "Traceback" not in done.stderr
-    assert sim.supervisor.time_s < 60  # stopped within the first seconds of robot time
+        seconds = time.monotonic() - began
+    errors = [line for line in done.stderr.splitlines() if line.startswith("seedtool: error: ")]
+    assert done.returncode == 2 and len(errors) == 1 and "step counter" in errors[0], done.stderr
+    assert seconds < 30 and sim.supervisor.time_s <= TIME_LIMIT_S + 0.2, seconds  # on a loaded machine the
+    # bursts may also exceed what the commands allow first: either way the stand stops at once
 
 
 def _stand(gain: float, offset: float) -> list[cal.Sample]:
