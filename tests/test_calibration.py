@@ -14,6 +14,7 @@ import pytest
 from bridge import calibration as cal
 from bridge.mock_serial import MockSerial
 from bridge.serial import SerialEpuck
+from inproc import cli
 from seeds.antigens import Perception
 from seeds.errors import UserError
 from test_serial_e2e import SEEDTOOL, _Mock
@@ -132,6 +133,7 @@ def test_a_robot_away_from_any_wall_is_refused():
         cal.fit(cal.record(SimRobot("world1", seed=0)))  # World 1's start is 20 cm from its walls
 
 
+@pytest.mark.slow
 def test_seedtool_calibrate_then_run_with_the_calibration(tmp_path):
     mock = _Mock("--world", "wall", "--clock", "lockstep", "--ir-gain", str(GAIN), "--ir-offset", str(OFFSET))
     out = tmp_path / "epuck.json"
@@ -155,8 +157,7 @@ def test_seedtool_calibrate_then_run_with_the_calibration(tmp_path):
     for args in (["calibrate", "--robot", "sim:world1"],
                  ["run", "--robot", "sim:world1", "--calibration", str(out), "--out", str(tmp_path / "r2")],
                  ["serve", "--robot", "sim:world1", "--calibration", str(out)]):
-        refused = subprocess.run([SEEDTOOL, *args], capture_output=True, text=True, timeout=60)
-        assert refused.returncode == 2 and "seedtool: error:" in refused.stderr and "Traceback" not in refused.stderr
+        assert cli(*args).refused_in_one_line(), args  # in this process: no interpreter to start per case
 
 
 # --- a robot whose odometry does not follow its wheels (issue 29) ---

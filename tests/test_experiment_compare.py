@@ -41,6 +41,7 @@ def test_the_configuration_decides_which_variants_coincide():
     assert compare.coincide("none", "unseeded", {"b_idio": 0.0}) is None and compare.coincide("hand", "hand") is None
 
 
+@pytest.mark.slow
 @needs_reference
 def test_variants_said_to_coincide_run_identically_and_differ_under_the_defaults():
     """Real episodes: the sabotaged World 1 seeds in World 1. Each pair below chooses differently
@@ -55,7 +56,8 @@ def test_variants_said_to_coincide_run_identically_and_differ_under_the_defaults
     def run(ablation, seed, config=None):
         key = (ablation, seed, tuple(sorted((config or {}).items())))
         if key not in runs:
-            runs[key] = run_unit(episode_spec(spec, AIS, seed, ablation=ablation, seeds=text, config=config))
+            runs[key] = run_unit(episode_spec(spec, AIS, seed, ablation=ablation, seeds=text, config=config,
+                                              engine="compiled"))  # the network's choices: any engine will do
         return runs[key]
 
     for a, b, config in (("none", "frozen", {"rate": 0.0}), ("none", "idiotypic-off", {"b_idio": 0.0}),

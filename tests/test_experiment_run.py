@@ -102,6 +102,7 @@ def test_reevaluation_seeds_are_the_same_for_every_scheme_and_run(worlds, tmp_pa
     assert "Re-evaluation: each run's final five re-run on 3 fresh seeds" in md and "| single-5 | r00 |" in md
 
 
+@pytest.mark.slow
 def test_killed_experiment_resumes_without_redoing_finished_runs(worlds, tmp_path):
     out = tmp_path / "ais"
     cmd = [*SEEDTOOL, "experiment", "ais", "--worlds", str(worlds / "sealed.toml"), "--repeats", "1",

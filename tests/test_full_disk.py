@@ -96,6 +96,7 @@ def _content(run: Path) -> dict:
     return {"metrics": doc["metrics"], "antigens": doc["antigens"]}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("max_bytes, fails", [(2048, "checkpoint.json"), (16384, "fitness.png")])
 def test_a_full_disk_ends_evolve_in_one_line_marked_failed_and_resumable(tmp_path, monkeypatch, max_bytes, fails):
     """The checkpoint (2.8 KiB) is refused in the loop, or the plot (34 KiB) in the final save; the
@@ -134,6 +135,7 @@ def _hidden(folder: Path) -> list[str]:
     return sorted(p.name for p in folder.rglob(".*"))
 
 
+@pytest.mark.slow
 def test_a_film_the_disk_cuts_short_is_absent_and_leaves_its_namesake_untouched(tmp_path, monkeypatch):
     """The issue's `(ulimit -f 50; seedtool replay RUN --video x.mp4)`: exit 0, "0.05 MB", and a corrupt
     MP4 (no moov atom, 0 frames) in place of a good film of the same name. Now: exit 1 in one line, the

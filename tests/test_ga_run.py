@@ -136,6 +136,7 @@ def test_evaluation_independent_of_worker_count(tmp_path):
     assert len({r.t for r in a}) > 1
 
 
+@pytest.mark.slow
 def test_dask_cluster_evaluations_give_the_local_run(runs, tmp_path):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -381,6 +382,7 @@ def test_the_final_five_are_re_evaluated_reproducibly_from_the_seed(tmp_path):
     assert _content(tmp_path / "c" / rundir.SEED_FILE)["robots"] != a["robots"]
 
 
+@pytest.mark.slow
 def test_the_re_evaluation_says_what_it_does_and_the_eta_counts_it(tmp_path, monkeypatch, capsys):
     """Before, `evolve` went silent for the re-evaluation of the final five (about 140 s on its defaults)
     and its first ETA (26 min for a 7 min run) counted neither it nor a warm-up generation apart."""

@@ -20,6 +20,7 @@ from bridge.mock_wifi import MockWifi
 from bridge.pipuck import PiPuckEpuck
 from bridge.wifi import WifiEpuck
 from bridge.zenoh import WHEEL_TIMEOUT_S, RobotServer, ZenohRobot
+from inproc import cli
 from seeds.loop import run
 from seeds.robot import Status
 from test_serial import ToyRobot
@@ -104,6 +105,7 @@ def test_the_controllers_reach_the_finish_from_a_pipuck(kind):
     assert robot.faults == robot.reconnects == 0 and mock.device.rejected == 0 and mock.camera.frames > 0
 
 
+@pytest.mark.slow
 def test_seedtool_run_over_wifi_reaches_the_finish_and_a_dropped_link_exits_3(tmp_path):
     seed, reference = _reference("hand", rgb565=True)
     mock = _Mock("--clock", "lockstep", "--seed", str(seed), kind="wifi")
@@ -138,8 +140,7 @@ def test_bad_pipuck_and_mock_wifi_input_is_one_line(tmp_path):
                  ["run", "--robot", "pipuck,fov=400", "--out", str(tmp_path)],
                  ["mock", "wifi", "--port", "70000"],
                  ["mock", "wifi", "--garble", "2"]):
-        done = subprocess.run([SEEDTOOL, *args], capture_output=True, text=True, timeout=60)
-        assert done.returncode == 2 and done.stderr.count("\n") == 1 and "Traceback" not in done.stderr, done.stderr
+        assert cli(*args).refused_in_one_line(), args  # in this process: no interpreter to start per case
 
 
 class _Wheels(ToyRobot):

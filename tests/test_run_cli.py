@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
+from inproc import cli
 from seeds import __version__
 from seeds.behaviours import Behaviour as B
 from seeds.behaviours import BehaviourType as T
@@ -27,7 +29,15 @@ L_, R_ = Side.LEFT, Side.RIGHT
 
 
 def seedtool(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([str(SEEDTOOL), *args], capture_output=True, text=True, cwd=cwd, timeout=120)
+    """`seedtool ARGS` run in cwd through the command's own main(), in this process (inproc.cli: no
+    interpreter to start per case; the tests of signals and kills below start real processes)."""
+    before = os.getcwd()
+    os.chdir(cwd)
+    try:
+        outcome = cli(*args)
+    finally:
+        os.chdir(before)
+    return subprocess.CompletedProcess(["seedtool", *args], outcome.code, outcome.out, outcome.err)
 
 
 def _away(side: Side) -> list[B]:

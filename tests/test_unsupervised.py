@@ -31,6 +31,7 @@ def sealed(tmp_path) -> str:
     return str(path)
 
 
+@pytest.mark.slow
 def test_a_run_on_a_robot_without_a_supervisor_ends_at_the_papers_time_limit(tmp_path, sealed):
     """The issue's probe: `mock serial --clock lockstep` + `run --robot serial:PTY --controller hand`; the
     mock reached 1250 s, the host went on to 51,271 simulated s and a 50 MB log in 5 minutes."""

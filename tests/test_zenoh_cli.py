@@ -162,6 +162,7 @@ def test_seedtool_run_exits_3_with_a_clear_message_when_the_robot_is_gone(tmp_pa
     assert len((tmp_path / "o" / "steps.jsonl").read_text().splitlines()) == summary["steps"]
 
 
+@pytest.mark.slow
 def test_the_hand_controller_reaches_world1s_finish_through_mock_zenoh(mock):
     from ais_runtime.hand import HandController
     from sim.robot import SimRobot
@@ -177,6 +178,7 @@ def test_the_hand_controller_reaches_world1s_finish_through_mock_zenoh(mock):
         direct.close()
 
 
+@pytest.mark.slow
 def test_seedtool_run_of_the_idiotypic_network_over_zenoh_equals_the_sim_run(mock, tmp_path):
     _, endpoint, _ = mock
     config = tmp_path / "host.json5"
