@@ -2,8 +2,9 @@
 terminal, rich styling and a progress bar (elapsed, remaining) over the evaluations.
 
 The ETA of a generation line is a bound: the generations left up to the cap (the criterion usually stops
-the run sooner) at the recent generations' pace, plus the re-evaluation of the final five at the
-episodes' pace; the first generation, which starts the workers, counts only until others are timed."""
+the run sooner) at the recent generations' pace (the first generation, which starts the workers,
+counts only until others are timed), plus the re-evaluation of the final five at the last generation's
+pace a robot."""
 
 from __future__ import annotations
 
@@ -51,8 +52,9 @@ class Display:
         return float(np.mean((values[1:] if len(values) > 1 else values)[-5:]))
 
     def reeval_s(self) -> float:
-        """The re-evaluation's expected wall time at the episodes' pace so far."""
-        return self.reeval_episodes * self._pace(self.episode_walls) if self.episode_walls else 0.0
+        """The re-evaluation's expected wall time at the last generation's pace a robot (the five come from
+        it, and their episodes end sooner than a young generation's)."""
+        return self.reeval_episodes * self.episode_walls[-1] if self.episode_walls else 0.0
 
     def generation(self, record: dict, wall: float, sim_s: float, episodes: int = 1) -> None:
         self.stop()

@@ -400,10 +400,10 @@ def test_the_re_evaluation_says_what_it_does_and_the_eta_counts_it(tmp_path, mon
     assert k > gens[-1] and "on 2 fresh episodes each (10 episodes, about " in lines[k]
     assert lines[k + 1].startswith("re-evaluated in ") and " speed " in lines[k + 1]
 
-    view = Display(total=10, reeval_episodes=200)  # a slow first generation (the workers starting), then 4 s ones
-    for n, wall in enumerate((40.0, 4.0, 4.0)):
+    view = Display(total=10, reeval_episodes=200)  # a slow first generation (the workers starting), then 4-5 s ones
+    for n, wall in enumerate((40.0, 5.0, 4.0)):
         record = {"generation": n, "criterion": None, "t_n": 1.0, "c_n": 1.0, "f_n": 1.0, "closest": 3,
                   "closest_note": "-"}
         view.generation(record, wall, 100.0, episodes=25)
-    assert view.reeval_s() == pytest.approx(200 * 4.0 / 25)  # the episodes' pace past the first generation
-    assert capsys.readouterr().out.splitlines()[-1].endswith("ETA <=1m00s (7 generations to the cap + re-evaluation ~32s)")
+    assert view.reeval_s() == pytest.approx(200 * 4.0 / 25)  # at the last generation's pace a robot
+    assert capsys.readouterr().out.splitlines()[-1].endswith("ETA <=1m04s (7 generations to the cap + re-evaluation ~32s)")
