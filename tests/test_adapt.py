@@ -125,7 +125,6 @@ def test_report_tables_paired_tests_and_claims_per_situation_from_known_results(
     assert "| sabotage-world1 | 19/20 | 3.0 | 0/0 | - |" in md and "| all |" not in md
 
 
-@pytest.mark.slow
 @needs_reference
 def test_adapt_runs_through_the_cli_draws_its_picture_and_resumes(tmp_path):
     out = tmp_path / "adapt"

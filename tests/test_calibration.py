@@ -217,6 +217,7 @@ def test_calibrate_stops_the_motors_and_exits_in_one_line_when_the_counters_do_n
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_calibrate_stops_when_a_fast_mocks_episode_ends_under_it(tmp_path):
     """The issue's `mock wifi --clock x50 --ir-gain 0.05 --ir-offset 4095`: the sim reaches its 1250 s
     time limit before the stand is done and freezes the robot, and calibrate drove on against the

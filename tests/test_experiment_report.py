@@ -102,6 +102,7 @@ def test_reevaluated_figures_beside_the_in_ga_ones_and_the_findings_on_them(tmp_
     assert len(runs) == 24 and runs[0]["stop"] == "3" and float(runs[0]["re_q"]) == pytest.approx(3 * float(runs[0]["q"]))
 
 
+@pytest.mark.slow
 def test_table_8_when_both_worlds_are_in_the_out_dir(tmp_path):
     res = results("world1") | results("world2", shift=200.0)
     md = ga_report.write(tmp_path, res, "").read_text()

@@ -125,6 +125,7 @@ def test_killed_experiment_resumes_without_redoing_finished_runs(worlds, tmp_pat
     assert "## sealed" in (out / "ais-report.md").read_text()
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_local_results(worlds, tmp_path):
     pytest.importorskip("distributed")
     sources, _ = ais.seed_sources()

@@ -135,7 +135,6 @@ def _hidden(folder: Path) -> list[str]:
     return sorted(p.name for p in folder.rglob(".*"))
 
 
-@pytest.mark.slow
 def test_a_film_the_disk_cuts_short_is_absent_and_leaves_its_namesake_untouched(tmp_path, monkeypatch):
     """The issue's `(ulimit -f 50; seedtool replay RUN --video x.mp4)`: exit 0, "0.05 MB", and a corrupt
     MP4 (no moov atom, 0 frames) in place of a good film of the same name. Now: exit 1 in one line, the

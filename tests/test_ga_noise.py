@@ -29,6 +29,7 @@ def _world(tmp_path: Path, curve: str = "webots-a") -> Path:
     return world
 
 
+@pytest.mark.slow
 def test_one_episode_onset_rule_and_clipping_reproduce_seedtool_0_1_0_bit_for_bit(tmp_path):
     """tests/data/ga-baseline.json was recorded with seedtool 0.1.0's code (its commit is in the file)."""
     run_dir = tmp_path / "run"

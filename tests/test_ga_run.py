@@ -282,6 +282,7 @@ def _descendants(pid: int) -> set[int]:
     return found
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not hasattr(os, "pidfd_open"), reason="waits on processes with pidfds (Linux)")
 def test_sigkill_of_evolve_leaves_no_worker_forkserver_or_tracker_behind(runs, tmp_path):
     import select
@@ -358,6 +359,7 @@ def test_a_damaged_run_of_any_shape_is_refused_and_left_as_it_was(runs, tmp_path
     assert {p.name: p.read_bytes() for p in run.iterdir()} == before  # the manifest too: no "resumed", no "running"
 
 
+@pytest.mark.slow
 def test_the_final_five_are_re_evaluated_reproducibly_from_the_seed(tmp_path):
     """Re-evaluation (ga/reevaluate.py): the same --seed gives the same robots block for any worker count;
     it is recorded in the seed file (v2) in the antibodies' order and in the manifest."""

@@ -5,21 +5,13 @@ kernel raised UnpicklingError from inside numba (a traceback in `run --engine co
 
 from __future__ import annotations
 
-import os
-import subprocess
+import importlib
+import shutil
 import sys
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 KERNEL = "from seeds.jit import njit\n\n\n@njit(cache=True)\ndef twice(x):\n    return 2 * x\n"
-
-
-def _call(tmp_path: Path) -> subprocess.CompletedProcess:
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache"), "PYTHONPATH": f"{tmp_path}{os.pathsep}{ROOT}"}
-    return subprocess.run([sys.executable, "-c", "import kernel; print(kernel.twice(21))"], capture_output=True,
-                          text=True, timeout=120, env=env, cwd=tmp_path)
 
 
 def _truncate(path: Path) -> None:
@@ -37,21 +29,38 @@ def _empty(path: Path) -> None:
 DAMAGE = [("nbc", _truncate), ("nbc", _garbage), ("nbi", _garbage), ("nbi", _truncate), ("*", _empty)]
 
 
-@pytest.mark.parametrize("suffix, damage", DAMAGE, ids=[f"{s}-{d.__name__[1:]}" for s, d in DAMAGE])
-def test_a_damaged_cache_entry_is_compiled_afresh_with_one_line(tmp_path, suffix, damage):
-    (tmp_path / "kernel.py").write_text(KERNEL)
-    first = _call(tmp_path)
-    assert first.returncode == 0 and first.stdout == "42\n" and first.stderr == "", first.stderr
-    entries = sorted((tmp_path / "cache").rglob(f"*.{suffix}"))
-    assert entries
-    for path in entries:
-        damage(path)
-    again = _call(tmp_path)
-    assert again.returncode == 0 and again.stdout == "42\n", again.stderr
-    lines = again.stderr.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("seedtool: damaged numba cache entries in "), again.stderr
-    healed = _call(tmp_path)  # numba wrote the entry again
-    assert healed.returncode == 0 and healed.stdout == "42\n" and healed.stderr == "", healed.stderr
+def test_a_damaged_cache_entry_is_compiled_afresh_with_one_line(tmp_path, monkeypatch, capsys):
+    """Each damage on a copy of a good cache, the kernel's module imported afresh (a new dispatcher reads
+    numba's real disk cache, as a new process would): it still answers, with one line; numba then writes
+    the entry again, so the next import says nothing."""
+    import numba
+
+    from seeds import jit
+
+    cache, good = tmp_path / "cache", tmp_path / "good"
+    monkeypatch.setattr(numba.config, "CACHE_DIR", str(cache))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    (tmp_path / "damaged_kernel.py").write_text(KERNEL)
+
+    def call() -> tuple[int, list[str]]:
+        monkeypatch.setattr(jit, "_said", False)  # its one line is once a process
+        sys.modules.pop("damaged_kernel", None)
+        value = importlib.import_module("damaged_kernel").twice(21)
+        return value, capsys.readouterr().err.splitlines()
+
+    assert call() == (42, [])
+    shutil.copytree(cache, good)
+    for suffix, damage in DAMAGE:
+        shutil.rmtree(cache)
+        shutil.copytree(good, cache)
+        entries = sorted(cache.rglob(f"*.{suffix}"))
+        assert entries, suffix
+        for path in entries:
+            damage(path)
+        value, lines = call()
+        assert value == 42 and len(lines) == 1, (damage.__name__, suffix, lines)
+        assert lines[0].startswith("seedtool: damaged numba cache entries in "), lines
+        assert call() == (42, [])  # written again
 
 
 def test_every_kernel_module_compiles_through_seeds_jit():

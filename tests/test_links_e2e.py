@@ -77,6 +77,7 @@ def _drive_to_the_finish(robot, device, kind: str, seed: int) -> None:
         robot.close()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", CONTROLLERS)
 def test_the_controllers_reach_the_finish_over_wifi(kind):
     from sim.robot import SimRobot

@@ -103,7 +103,6 @@ def test_the_user_path_report_puts_the_network_beside_its_five_robots(tmp_path):
     assert "Hand-designed controller, the same episodes: 1/4" in text
 
 
-@pytest.mark.slow
 @needs_reference
 def test_experiment_primary_runs_through_the_cli_and_resumes(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
