@@ -7,6 +7,7 @@ import json
 import math
 import os
 import stat
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -14,11 +15,13 @@ import typer
 
 from seeds.errors import UserError
 from seeds.files import FORCE_HELP, FileRefused, check_output, load_json, parse_json, reason, show, shown_path
+from seeds.vision import CAMERA_HEIGHT, CAMERA_WIDTH
 
 from seedtool.sinks import HEADER, LOG, Film, Stream, feed
 
 MAX_HEADER_BYTES = 512 * 1024  # run.json holds the world file (at most 256 KiB, sim/world.py MAX_BYTES) and a few fields
 MAX_LINE_BYTES = 64 * 1024  # a step record is about 500 bytes
+CAMERA_BYTES = CAMERA_HEIGHT * CAMERA_WIDTH * 3  # a step's camera frame, RGB
 MAX_SPEED = 1000.0  # our choice: --speed up to 1000x real time (a 1250 s run in 1.25 s) ...
 MIN_SPEED = 0.01  # ... and down to a hundredth of it (a 192 ms step lasts 19.2 s)
 VIDEO_SUFFIXES = (".mp4", ".gif")
@@ -79,6 +82,14 @@ def _numbers(v) -> bool:
     return isinstance(v, list) and all(map(_number, v))
 
 
+def _hex(v: str) -> bool:
+    try:
+        bytes.fromhex(v)
+    except ValueError:
+        return False
+    return True
+
+
 # What replay reads of a step record: (key, required, check, what it must be)
 _FIELDS = (
     ("t", True, _number, "a time in seconds"),
@@ -92,6 +103,10 @@ _FIELDS = (
     ("dummies", False, lambda v: isinstance(v, list) and len(v) <= 5 and all(map(_pose, v)), "a list of poses"),
     ("doors", False, _integer, "a count"),
     ("collisions", False, _integer, "a count"),
+    ("stalls", False, _integer, "a count"),
+    ("stalled_s", False, lambda v: _number(v) and v >= 0, "seconds"),
+    ("camera", False, lambda v: v is None or (isinstance(v, str) and len(v) == 2 * CAMERA_BYTES and _hex(v)),
+     f"null or {CAMERA_BYTES} bytes in hex"),
     ("chosen", False, lambda v: isinstance(v, list) and len(v) == 2 and all(_integer(e, 0, 7) for e in v),
      "[antigen, k]"),
     ("behaviour", False, lambda v: isinstance(v, str) and len(v) <= 200, "a behaviour"),
@@ -99,6 +114,8 @@ _FIELDS = (
      "antibody indices"),
     ("concentration", False, _numbers, "a list of numbers"),
     ("activation", False, _numbers, "a list of numbers"),
+    ("stimulation", False, _numbers, "a list of numbers"),
+    ("cycle", False, lambda v: _number(v) and 0 <= v <= 1, "a share 0-1"),
     ("reward", False, lambda v: v is None or _integer(v, -1000, 1000), "null or a score"),
     ("event", False, lambda v: v is None or (isinstance(v, str) and len(v) <= 200), "null or a note"),
 )
@@ -118,8 +135,9 @@ def _checked(record, where: str) -> dict:
         missing = [k for k in _NETWORK if k not in record]
         if missing:
             raise UserError(f"{where}: {missing[0]}: missing (the network's records have all of {', '.join(_NETWORK)})")
-        if not len(record["candidates"]) == len(record["concentration"]) == len(record["activation"]):
-            raise UserError(f"{where}: candidates, concentration and activation differ in length")
+        if not len(record["candidates"]) == len(record["concentration"]) == len(record["activation"]) \
+                == len(record.get("stimulation", record["candidates"])):
+            raise UserError(f"{where}: candidates, concentration, activation and stimulation differ in length")
     return record
 
 
@@ -165,21 +183,47 @@ def film(run_dir: Path, video: Path, speed: float) -> dict:
 def replay(
     run_dir: Path = typer.Argument(..., help="A run directory written by seedtool run (run.json, steps.jsonl)."),
     video: Path = typer.Option(None, "--video", help="The video to write: .mp4 (OpenCV's VideoWriter; an animated "
-                               "GIF where no codec is found) or .gif (default: RUN_DIR/run.mp4)."),
+                               "GIF where no codec is found) or .gif (default: RUN_DIR/run.mp4, unless --rerun)."),
     speed: float = typer.Option(1.0, "--speed", help="Playback speed, times real time (e.g. 10)."),
+    rerun: str = typer.Option(None, "--rerun", help="Show the run in Rerun instead (or as well, with --video): "
+                              "FILE.rrd, spawn or serve, as `seedtool run --rerun` made it (docs/view.md)."),
     force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object instead of the summary."),
 ) -> None:
     """Film a run from its log, with no re-simulation: the world from above, the robot, its IR and camera,
-    and the controller's choices."""
+    and the controller's choices; or show it in Rerun."""
     if not run_dir.is_dir():
         raise UserError(f"{run_dir}: not a folder")
-    video = run_dir / "run.mp4" if video is None else video
-    check_video(video, speed, force)
-    info = film(run_dir, video, speed)
+    view = None
+    if rerun is not None:
+        from seedtool.view import RerunView, check_target
+
+        view = RerunView(check_target(rerun, force=force), run_dir=run_dir, essential=True)
+        if speed != 1.0 and video is None:
+            raise UserError(f"--speed {speed}: is --video's playback speed; give --video too")
+    if video is None and view is None:
+        video = run_dir / "run.mp4"
+    camera = None
+    if video is not None:
+        check_video(video, speed, force)
+        camera = Film(video, speed, run_dir, essential=True)
+    header = read_header(run_dir)
+    began = time.perf_counter()
+    feed(Stream([s for s in (camera, view) if s is not None], "seedtool replay"), header, read_log(run_dir / LOG))
+    info = {} if camera is None else dict(camera.info)
+    if view is not None:
+        info |= {"rerun": view.shown, "steps": view.steps, "seconds": round(time.perf_counter() - began, 3)}
     if as_json:
         typer.echo(json.dumps(info))
     else:
-        typer.echo(f"{info['video']}: {info['frames']} frames ({info['duration_s']:.1f} s at {info['fps']:g} fps, "
-                   f"{info['speed']:g}x real time) of {info['steps']} steps, {info['bytes'] / 1e6:.2f} MB, encoded in "
-                   f"{info['encode_s']:.1f} s ({info['encode_s_per_sim_min']:.2f} s per simulated minute)")
+        if camera is not None:
+            typer.echo(f"{info['video']}: {info['frames']} frames ({info['duration_s']:.1f} s at {info['fps']:g} fps, "
+                       f"{info['speed']:g}x real time) of {info['steps']} steps, {info['bytes'] / 1e6:.2f} MB, "
+                       f"encoded in {info['encode_s']:.1f} s ({info['encode_s_per_sim_min']:.2f} s per simulated "
+                       "minute)")
+        if view is not None:
+            typer.echo(f"{view.shown}: {view.steps} steps in Rerun, sent in {info['seconds']:.1f} s")
+    if view is not None:
+        from seedtool.view import release
+
+        release(view.viewer)

@@ -22,6 +22,7 @@ from seedtool.calibrate import CALIBRATION_HELP, calibrated, load_for
 from seedtool.replay import check_video
 from seedtool.robots import ENGINE, ROBOT_HELP
 from seedtool.sinks import HEADER, LOG, PLOT, Film, RunLog, Stream, TrajectoryPlot
+from seedtool.view import TARGET_HELP as VIEW_HELP
 from sim.supervisor import TIME_LIMIT_S
 
 DEFAULT_SEED_WORLD = "world1"  # whose reference seeds run in a world that has none of its own
@@ -174,8 +175,9 @@ def run(
     video: Path = typer.Option(None, "--video", help="Also film the run as it goes: .mp4 "
                                "(an animated GIF where no codec is found) or .gif; as `seedtool replay` makes."),
     speed: float = typer.Option(1.0, "--speed", help="--video's playback speed, times real time."),
+    rerun: str = typer.Option(None, "--rerun", help=VIEW_HELP),
     force: bool = typer.Option(False, "--force", help="Write over a previous run in --out and an existing "
-                               "--video (replaced); without it they are refused."),
+                               "--video or --rerun FILE.rrd (replaced); without it they are refused."),
 ) -> None:
     """Run a controller (idiotypic network or hand-designed) on a robot."""
     from ais_runtime.config import load_config
@@ -204,6 +206,11 @@ def run(
             raise UserError(f"--zenoh-config {zenoh_config}: no such file")
     if video is None and speed != 1.0:
         raise UserError(f"--speed {speed}: is --video's playback speed; give --video too")
+    target = view = None
+    if rerun is not None:
+        from seedtool.view import check_target
+
+        target = check_target(rerun, force=force)
     out, created = _out_folder(out, force)
     if video is not None:
         try:
@@ -236,9 +243,14 @@ def run(
     try:
         for previous in _previous_run(out):  # only with --force: _out_folder refused them otherwise
             previous.unlink()
+        if target is not None:
+            from seedtool.view import RerunView
+
+            view = RerunView(target, getattr(bot, "world", None))
         run_log = RunLog(out)
         stream = Stream([run_log, TrajectoryPlot(out / PLOT, getattr(bot, "world", None))]
-                        + ([Film(video, speed, out)] if video is not None else []))
+                        + ([Film(video, speed, out)] if video is not None else [])
+                        + ([view] if view is not None else []))
     except BaseException as err:
         bot.close()
         if isinstance(err, OSError) and not isinstance(err, WriteFailed):
@@ -247,19 +259,18 @@ def run(
 
     def on_step(t, sensed, speeds) -> bool:
         poses = (bot.poses if has_poses else (bot.pose,)) if has_pose else None
-        record = step_record(t, sensed, speeds, poses, bot.status())
+        record = step_record(t, sensed, speeds, poses, bot.status(), odometer)
         verdict = odometry.last
         if verdict is not None:  # the robot reports wheel steps: the reading's, and whether they are possible
             record["odometry"] = list(odometry.reported)
             record["odometry_implausible"] = verdict.impossible
-            if verdict.impossible and odometry.flagged == 1:
-                stream.note(f"step {last['steps']} (t {t:.1f} s): the wheels' step counters moved {verdict.change} "
-                            f"steps where the commanded speeds allow at most ({verdict.allowed[0]:.0f}, "
-                            f"{verdict.allowed[1]:.0f}); readings like it are flagged (odometry_implausible in "
-                            f"{LOG}) and not taken as motion")
-            # an impossible reading's pose is the last known one: it is left out
-            pose = odometer.update(sensed.odometry) if sensed.odometry is not None else odometer.pose
-            record["odometry_pose"] = [round(v, 4) for v in pose]
+            if verdict.impossible:  # its pose is the last known one: the impossible change is left out
+                record["odometry_pose"] = [round(v, 4) for v in odometer.pose]
+                if odometry.flagged == 1:
+                    stream.note(f"step {last['steps']} (t {t:.1f} s): the wheels' step counters moved "
+                                f"{verdict.change} steps where the commanded speeds allow at most "
+                                f"({verdict.allowed[0]:.0f}, {verdict.allowed[1]:.0f}); readings like it are "
+                                f"flagged (odometry_implausible in {LOG}) and not taken as motion")
         if introspect is not None:
             record |= introspect()
         stream.step(record)
@@ -323,6 +334,7 @@ def run(
         "log": str(out / LOG),
         "plot": None,
         "video": None,
+        "rerun": None,
     }
     try:
         result |= stream.close(result)  # the film and the plot are finished here, the robot stopped
@@ -335,6 +347,10 @@ def run(
     # a file the disk refused (a film, the plot) was dropped with a note and the run went on; it ends
     # the command with exit 1, after the summary
     failure = failure or next((err for err in stream.dropped if isinstance(err, WriteFailed)), None)
+    if view is not None:
+        from seedtool.view import release
+
+        release(view.viewer, hold=not isinstance(failure, KeyboardInterrupt))  # a served web viewer stays up
     if failure is not None:
         raise failure
 
