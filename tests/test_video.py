@@ -307,3 +307,17 @@ def test_every_output_file_that_exists_is_refused_without_force_and_replaced_who
     assert cli("replay", "o", "--video", "o.mp4", "--speed", "2", "--force").code == 0
     assert len(decoded(tmp_path / "o.mp4")) == 16
     assert not [p for p in tmp_path.rglob(".*")]  # no temporary file left
+
+
+def test_a_rerun_recording_that_exists_is_refused_without_force(tmp_path, monkeypatch):
+    """`--rerun FILE.rrd` is an output file like the others (README, *Output files*)."""
+    monkeypatch.chdir(tmp_path)
+    assert cli("run", "--controller", "hand", "--max-time", "3", "--out", "r").code == 0
+    (tmp_path / "o.rrd").write_bytes(b"an earlier recording")
+    for args in (("run", "--controller", "hand", "--max-time", "3", "--out", "o", "--rerun", "o.rrd"),
+                 ("replay", "r", "--rerun", "o.rrd")):
+        outcome = cli(*args)
+        assert outcome.refused_in_one_line() and "--rerun o.rrd: exists; give --force" in outcome.err, outcome
+    assert (tmp_path / "o.rrd").read_bytes() == b"an earlier recording" and not (tmp_path / "o").exists()
+    assert cli("replay", "r", "--rerun", "o.rrd", "--force").code == 0
+    assert (tmp_path / "o.rrd").read_bytes() != b"an earlier recording"
