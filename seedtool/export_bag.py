@@ -15,6 +15,7 @@ from pathlib import Path
 import typer
 
 from seeds.errors import UserError, WriteFailed
+from seeds.files import check_output
 from seeds.odometry import STEP_RAD
 from seedtool.replay import read_header, read_log
 from seedtool.sinks import HEADER, LOG, Sink, Stream, feed
@@ -36,14 +37,12 @@ def _diagnostic(name: str, values: dict) -> dict:
     return {"name": name, "values": [{"key": k, "value": json.dumps(v)} for k, v in values.items()]}
 
 
-def check_bag(out: Path) -> None:
-    """An OUT.mcap to write, checked before any work starts."""
+def check_bag(out: Path, option: str, force: bool = False) -> None:
+    """An OUT.mcap to write, checked before any work starts (the output-file rule: an existing one is
+    refused unless force, then replaced whole)."""
     if out.suffix != ".mcap":
-        raise UserError(f"{out}: the name must end in .mcap")
-    if out.exists() or out.is_symlink():
-        raise UserError(f"{out}: exists; choose another name (a bag is never written over)")
-    if not out.parent.is_dir():
-        raise UserError(f"{out}: no folder {out.parent}")
+        raise UserError(f"{option} {out}: the name must end in .mcap")
+    check_output(out, option, force)
 
 
 def namespace_of_run(header: dict) -> str:
@@ -205,13 +204,14 @@ def export_bag(
     namespace: str = typer.Option(None, "--namespace", help="The robot's namespace (default: the run's own for "
                                   f"--robot ros2:NS, else {DEFAULT_NAMESPACE})."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object instead of the summary."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing OUT (without it, it is refused)."),
 ) -> None:
     """Write a run as a rosbag2 (MCAP storage) on epuck_ros2's topics: ps0..ps7, scan, cmd_vel, odom, /tf and
     /tf_static, the simulator's poses and supervisor (seedtool/pose, seedtool/status), and the controller's
     choice each step (seedtool/choice). `seedtool run --bag OUT.mcap` writes the same as the run goes."""
     if not run_dir.is_dir():
         raise UserError(f"{run_dir}: not a folder")
-    check_bag(out)
+    check_bag(out, "OUT", force)
     header = read_header(run_dir)
     bag = Bag(out, ros_distro, namespace, essential=True)
     feed(Stream([bag], "seedtool export-bag"), header, read_log(run_dir / LOG))

@@ -14,7 +14,7 @@ from pathlib import Path
 import typer
 
 from seeds.errors import UserError
-from seeds.files import FileRefused, load_json, parse_json, reason, show
+from seeds.files import FORCE_HELP, FileRefused, check_output, load_json, parse_json, reason, show, shown_path
 from seeds.vision import CAMERA_HEIGHT, CAMERA_WIDTH
 
 from seedtool.sinks import HEADER, LOG, Film, Stream, feed
@@ -22,20 +22,20 @@ from seedtool.sinks import HEADER, LOG, Film, Stream, feed
 MAX_HEADER_BYTES = 512 * 1024  # run.json holds the world file (at most 256 KiB, sim/world.py MAX_BYTES) and a few fields
 MAX_LINE_BYTES = 64 * 1024  # a step record is about 500 bytes
 CAMERA_BYTES = CAMERA_HEIGHT * CAMERA_WIDTH * 3  # a step's camera frame, RGB
-MAX_SPEED = 1000.0  # our choice: --speed up to 1000x real time (a 1250 s run in 1.25 s)
+MAX_SPEED = 1000.0  # our choice: --speed up to 1000x real time (a 1250 s run in 1.25 s) ...
+MIN_SPEED = 0.01  # ... and down to a hundredth of it (a 192 ms step lasts 19.2 s)
 VIDEO_SUFFIXES = (".mp4", ".gif")
+MAX_POSE_M = 10_000.0  # our choice: a logged x or y farther out is damage (worlds lie within 50 m, sim/world.py)
 
 
-def check_video(video: Path, speed: float) -> None:
-    """--video and --speed, checked before any work starts."""
+def check_video(video: Path, speed: float, force: bool = False) -> None:
+    """--video and --speed, checked before any work starts (seeds.files.check_output: the rule for an
+    existing file, and a place that cannot take one)."""
     if video.suffix.lower() not in VIDEO_SUFFIXES:
-        raise UserError(f"--video {video}: the name must end in {' or '.join(VIDEO_SUFFIXES)}")
-    if not video.parent.is_dir():
-        raise UserError(f"--video {video}: no folder {video.parent}")
-    if video.is_dir():
-        raise UserError(f"--video {video}: is a folder")
-    if not (math.isfinite(speed) and 0 < speed <= MAX_SPEED):
-        raise UserError(f"--speed {speed}: must be above 0 and at most {MAX_SPEED:g} (times real time)")
+        raise UserError(f"--video {shown_path(video)}: the name must end in {' or '.join(VIDEO_SUFFIXES)}")
+    if not (math.isfinite(speed) and MIN_SPEED <= speed <= MAX_SPEED):
+        raise UserError(f"--speed {speed}: must be from {MIN_SPEED:g} to {MAX_SPEED:g} (times real time)")
+    check_output(video, "--video", force)
 
 
 def read_header(run_dir: Path) -> dict:
@@ -75,7 +75,7 @@ def _integer(v, lo: int = 0, hi: int = 1 << 31) -> bool:
 
 
 def _pose(v) -> bool:
-    return isinstance(v, list) and len(v) == 3 and all(map(_number, v))
+    return isinstance(v, list) and len(v) == 3 and all(map(_number, v)) and max(abs(v[0]), abs(v[1])) <= MAX_POSE_M
 
 
 def _numbers(v) -> bool:
@@ -96,7 +96,7 @@ _FIELDS = (
     ("antigen", True, lambda v: _integer(v, 0, 7), "an antigen code 0-7"),
     ("left", True, _number, "a wheel speed"),
     ("right", True, _number, "a wheel speed"),
-    ("pose", False, _pose, "[x, y, heading]"),
+    ("pose", False, _pose, f"[x, y, heading], x and y within {MAX_POSE_M:g} m"),
     ("prox", False, lambda v: isinstance(v, list) and len(v) == 8 and all(map(_number, v)), "8 IR values"),
     ("marker", False, lambda v: v is None or (isinstance(v, list) and len(v) == 2 and all(map(_number, v))),
      "null or [x, size]"),
@@ -187,6 +187,7 @@ def replay(
     speed: float = typer.Option(1.0, "--speed", help="Playback speed, times real time (e.g. 10)."),
     rerun: str = typer.Option(None, "--rerun", help="Show the run in Rerun instead (or as well, with --video): "
                               "FILE.rrd, spawn or serve, as `seedtool run --rerun` made it (docs/view.md)."),
+    force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object instead of the summary."),
 ) -> None:
     """Film a run from its log, with no re-simulation: the world from above, the robot, its IR and camera,
@@ -197,14 +198,14 @@ def replay(
     if rerun is not None:
         from seedtool.view import RerunView, check_target
 
-        view = RerunView(check_target(rerun), run_dir=run_dir, essential=True)
+        view = RerunView(check_target(rerun, force=force), run_dir=run_dir, essential=True)
         if speed != 1.0 and video is None:
             raise UserError(f"--speed {speed}: is --video's playback speed; give --video too")
     if video is None and view is None:
         video = run_dir / "run.mp4"
     camera = None
     if video is not None:
-        check_video(video, speed)
+        check_video(video, speed, force)
         camera = Film(video, speed, run_dir, essential=True)
     header = read_header(run_dir)
     began = time.perf_counter()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from datetime import datetime, timezone
 from enum import Enum
@@ -22,8 +23,13 @@ from seedtool.replay import check_video
 from seedtool.robots import ENGINE, ROBOT_HELP
 from seedtool.sinks import HEADER, LOG, PLOT, Film, RunLog, Stream, TrajectoryPlot
 from seedtool.view import TARGET_HELP as VIEW_HELP
+from sim.supervisor import TIME_LIMIT_S
 
 DEFAULT_SEED_WORLD = "world1"  # whose reference seeds run in a world that has none of its own
+# A robot without a supervisor (serial, WiFi, Pi-puck, a served real robot) has no finish line: unless
+# --max-time says otherwise its run ends at the paper's time limit (sim/supervisor.py TIME_LIMIT_S).
+UNSUPERVISED_MAX_TIME_S = TIME_LIMIT_S
+MAX_LOG_BYTES = 256 * 1024 * 1024  # our choice: steps.jsonl stops the run here (a 1250 s run logs 1.5-5 MB)
 
 
 class ControllerKind(str, Enum):
@@ -80,14 +86,21 @@ def make_controller(kind: ControllerKind, ablation: Ablation, seeds: Path | None
         raise UserError(str(err)) from None
 
 
-def _out_folder(out: Path | None) -> tuple[Path, Path | None]:
+def _previous_run(out: Path) -> list[Path]:
+    """The files of a previous run in the folder."""
+    return [out / name for name in (HEADER, LOG, PLOT) if (out / name).exists() or (out / name).is_symlink()]
+
+
+def _out_folder(out: Path | None, force: bool = False) -> tuple[Path, Path | None]:
     """The run's folder, created, and the outermost folder created for it (None: it existed). An explicit
-    --out that holds a previous run is refused; the default runs/run-<time> gets a -2, -3, ... suffix
-    when another run started in the same second."""
+    --out that holds a previous run is refused without force (with it, that run's files are removed once
+    the robot is open); the default runs/run-<time> gets a -2, -3, ... suffix when another run started in
+    the same second."""
     if out is not None:
-        taken = [name for name in (HEADER, LOG, PLOT) if (out / name).exists() or (out / name).is_symlink()]
-        if taken:
-            raise UserError(f"--out {out}: holds a previous run ({taken[0]}); choose another --out")
+        taken = _previous_run(out)
+        if taken and not force:
+            raise UserError(f"--out {out}: holds a previous run ({taken[0].name}); give --force to replace it, "
+                            "or choose another --out")
         candidates = [out]
     else:
         base = Path("runs") / f"run-{datetime.now(timezone.utc):%Y%m%dT%H%M%SZ}"
@@ -151,7 +164,9 @@ def run(
     gui: bool = typer.Option(False, "--gui", help="Show the simulation."),
     engine: str = ENGINE,
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object instead of the summary."),
-    max_time: float = typer.Option(None, "--max-time", help="Stop after this many seconds (real robots have no supervisor)."),
+    max_time: float = typer.Option(None, "--max-time", help="Stop after this many seconds (default: a sim at its "
+                                   "supervisor's finish or time limit; a robot without a supervisor at "
+                                   f"{UNSUPERVISED_MAX_TIME_S:g} s, the paper's time limit)."),
     out: Path = typer.Option(None, "--out", help="Folder for run.json, steps.jsonl and trajectory.png (default runs/run-<time>)."),
     zenoh_config: Path = typer.Option(None, "--zenoh-config", help="zenoh's own JSON5 config for --robot zenoh:NAME, "
                                       "or a shipped one: loopback (the default) or usrpwd (with a credentials "
@@ -163,15 +178,17 @@ def run(
     bag: Path = typer.Option(None, "--bag", help="Also write the run as it goes as a rosbag2 (a new .mcap file), as "
                              "`seedtool export-bag` makes (pip install '.[ros2]'; docs/ros2.md)."),
     rerun: str = typer.Option(None, "--rerun", help=VIEW_HELP),
+    force: bool = typer.Option(False, "--force", help="Write over a previous run in --out and an existing "
+                               "--video, --bag or --rerun FILE.rrd (replaced); without it they are refused."),
 ) -> None:
     """Run a controller (idiotypic network or hand-designed) on a robot."""
     from ais_runtime.config import load_config
     from seeds.loop import run as loop_run
     from seeds.loop import step_record
-    from seeds.odometry import Odometer
+    from seeds.odometry import Odometer, OdometryCheck
     from seedtool.robots import open_robot
-    if max_time is not None and not max_time > 0:
-        raise UserError(f"--max-time {max_time}: must be > 0")
+    if max_time is not None and not (math.isfinite(max_time) and max_time > 0):
+        raise UserError(f"--max-time {max_time}: must be a number of seconds above 0")
     if controller is ControllerKind.hand and (ablation.value != "none" or seeds or config):
         raise UserError("--controller hand takes no --seeds, --ablation or --config")
     if controller is ControllerKind.robot and (ablation.value != "none" or config):
@@ -189,25 +206,31 @@ def run(
 
         if str(zenoh_config) not in SHIPPED_CONFIGS:
             raise UserError(f"--zenoh-config {zenoh_config}: no such file")
-    if video is not None:
-        check_video(video, speed)
-    elif speed != 1.0:
+    if video is None and speed != 1.0:
         raise UserError(f"--speed {speed}: is --video's playback speed; give --video too")
     if bag is not None:
         from seedtool.export_bag import Bag, check_bag
 
-        check_bag(bag)
+        check_bag(bag, "--bag", force)
         bag_sink = Bag(bag)  # rosbags is there, before the robot is opened
     target = view = None
     if rerun is not None:
         from seedtool.view import check_target
 
-        target = check_target(rerun)
-    out, created = _out_folder(out)
+        target = check_target(rerun, force=force)
+    out, created = _out_folder(out, force)
+    if video is not None:
+        try:
+            check_video(video, speed, force)  # before the robot moves; the film may go in the run's folder
+        except UserError:
+            _unmake(out, created)
+            raise
 
     introspect = getattr(ctl, "introspect", None)
     odometer = Odometer()
+    odometry = OdometryCheck()
     last = {"t": 0.0, "steps": 0}
+    ended = {"by": None}
     status = None
     failure: BaseException | None = None
     try:
@@ -219,41 +242,67 @@ def run(
         _unmake(out, created)  # a robot that cannot be opened leaves nothing behind
         raise
     has_pose, has_poses = hasattr(bot, "pose"), hasattr(bot, "poses")
+    supervised = bot.status() is not None  # a sim, or a served sim: it ends the run itself
+    limit = max_time if max_time is not None or supervised else UNSUPERVISED_MAX_TIME_S
+    limit_note = " (the default without a supervisor: the paper's time limit)" if max_time is None else ""
     what = controller.value + (f" ({ablation.value})" if controller is ControllerKind.ais else
                                f" {source}" if controller is ControllerKind.robot else "")
     try:
+        for previous in _previous_run(out):  # only with --force: _out_folder refused them otherwise
+            previous.unlink()
         if target is not None:
             from seedtool.view import RerunView
 
             view = RerunView(target, getattr(bot, "world", None))
-        stream = Stream([RunLog(out), TrajectoryPlot(out / PLOT, getattr(bot, "world", None))]
+        run_log = RunLog(out)
+        stream = Stream([run_log, TrajectoryPlot(out / PLOT, getattr(bot, "world", None))]
                         + ([Film(video, speed, out)] if video is not None else [])
                         + ([view] if view is not None else [])
                         + ([bag_sink] if bag is not None else []))
-    except BaseException:
+    except BaseException as err:
         bot.close()
+        if isinstance(err, OSError) and not isinstance(err, WriteFailed):
+            raise UserError(f"--out {out}: cannot replace the previous run ({reason(err)})") from None
         raise
 
-    def on_step(t, sensed, speeds):
+    def on_step(t, sensed, speeds) -> bool:
         poses = (bot.poses if has_poses else (bot.pose,)) if has_pose else None
         record = step_record(t, sensed, speeds, poses, bot.status(), odometer)
+        verdict = odometry.last
+        if verdict is not None:  # the robot reports wheel steps: the reading's, and whether they are possible
+            record["odometry"] = list(odometry.reported)
+            record["odometry_implausible"] = verdict.impossible
+            if verdict.impossible:  # its pose is the last known one: the impossible change is left out
+                record["odometry_pose"] = [round(v, 4) for v in odometer.pose]
+                if odometry.flagged == 1:
+                    stream.note(f"step {last['steps']} (t {t:.1f} s): the wheels' step counters moved "
+                                f"{verdict.change} steps where the commanded speeds allow at most "
+                                f"({verdict.allowed[0]:.0f}, {verdict.allowed[1]:.0f}); readings like it are "
+                                f"flagged (odometry_implausible in {LOG}) and not taken as motion")
         if introspect is not None:
             record |= introspect()
         stream.step(record)
         last["steps"] += 1
         last["t"] = t
+        if run_log.size >= MAX_LOG_BYTES:
+            ended["by"] = "log_bound"
+            return True
+        return False
 
     try:
         print(f"seedtool run: {what} on {robot}, seed {seed}; log in {out}", file=sys.stderr, flush=True)
         stream.start(_header(bot, robot=robot, controller=controller.value, ablation=ablation.value, seed=seed,
                              seeds=None if seed_path is None else str(seed_path),
                              config=None if config is None else str(config)))
-        status = loop_run(bot, ctl, max_time=max_time, on_step=on_step)
+        status = loop_run(bot, ctl, max_time=limit, on_step=on_step, odometry=odometry)
+        if ended["by"] is None:
+            ended["by"] = "supervisor" if status is not None and status.done else "max_time"
     except BaseException as err:  # Ctrl-C, SIGTERM, a lost link, a full disk: the summary still follows
         failure = err
     finally:
         _stop(bot)  # the motors first: nothing before it can fail
     if failure is not None:
+        ended["by"] = "interrupted" if isinstance(failure, KeyboardInterrupt) else "error"
         try:
             status = bot.status()  # the supervisor's view so far, where there is one (no I/O)
         except Exception:
@@ -275,6 +324,9 @@ def run(
         "failures": getattr(ctl, "failures", None),
         "group_resets": getattr(ctl, "group_resets", None),
         "steps": last["steps"],
+        "ended_by": ended["by"],
+        "max_time_s": limit,
+        "odometry_implausible": odometry.flagged if odometry.last is not None else None,
         "interrupted": isinstance(failure, KeyboardInterrupt),
         "error": None if failure is None or isinstance(failure, KeyboardInterrupt) else describe(failure),
         "controller": controller.value,
@@ -298,9 +350,12 @@ def run(
     except BaseException as err:
         failure = failure or err
     try:
-        _summary(result, status, what, as_json)
+        _summary(result, status, what, as_json, limit_note)
     except OSError as err:  # stdout on a full disk
         failure = failure or WriteFailed.of("stdout", err)
+    # a file the disk refused (a film, the plot) was dropped with a note and the run went on; it ends
+    # the command with exit 1, after the summary
+    failure = failure or next((err for err in stream.dropped if isinstance(err, WriteFailed)), None)
     if view is not None:
         from seedtool.view import release
 
@@ -320,7 +375,7 @@ def _stop(bot) -> None:
             pass
 
 
-def _summary(result: dict, status, what: str, as_json: bool) -> None:
+def _summary(result: dict, status, what: str, as_json: bool, limit_note: str = "") -> None:
     if as_json:
         typer.echo(json.dumps(result))
         return
@@ -340,6 +395,13 @@ def _summary(result: dict, status, what: str, as_json: bool) -> None:
         q = "-" if result["q"] is None else f"{result['q']:.1f}"
         typer.echo(f"  collisions {result['collisions']}, doors {result['doors']}, q {q}, stalls {result['stalls']} "
                    f"({result['stalled_s']:.1f} s)")
+    if result["ended_by"] == "max_time":
+        typer.echo(f"  stopped at --max-time {result['max_time_s']:g} s{limit_note}")
+    elif result["ended_by"] == "log_bound":
+        typer.echo(f"  stopped: {LOG} reached its bound of {MAX_LOG_BYTES // 2**20} MiB")
+    if result["odometry_implausible"]:
+        typer.echo(f"  odometry: {result['odometry_implausible']} of {result['steps']} readings impossible for "
+                   "the commanded speeds (flagged, not taken as motion)")
     if result["switches"] is not None:
         typer.echo(f"  antibody switches {result['switches']}, recruitments from other groups "
                    f"{result['recruitments']}, failures {result['failures']}, group resets {result['group_resets']}")

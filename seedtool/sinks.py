@@ -7,7 +7,8 @@ with the run's summary (None when there is none, as in a replay), whatever happe
 
 A `Stream` fans the records out. An essential sink (the run's own log) ends the run when it fails; any
 other sink that fails (a film on a full disk, a plot) is dropped with one line on stderr naming what
-is lost, and the run goes on.
+is lost, and the run goes on (`dropped` keeps what failed: a file the disk refused still ends the
+command with exit 1, after its summary).
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ class Stream:
         self.sinks = list(sinks)
         self.command = command
         self.steps = 0
+        self.dropped: list[BaseException] = []  # why each dropped sink failed
 
     def _each(self, call) -> None:
         for sink in list(self.sinks):
@@ -64,6 +66,7 @@ class Stream:
 
     def _drop(self, sink: Sink, err: BaseException) -> None:
         self.sinks.remove(sink)
+        self.dropped.append(err)
         sink.discard()
         self.note(f"no {sink.what} ({describe(err)})")
 
@@ -163,6 +166,11 @@ class RunLog(Sink):
         self._log.write(json_line(record, self._steps))
         self._steps += 1
 
+    @property
+    def size(self) -> int:
+        """Bytes of steps.jsonl so far."""
+        return self._log.size
+
     def close(self, summary: dict | None) -> dict:
         self._log.close()
         return {"log": str(self.path)}
@@ -237,10 +245,7 @@ class Film(Sink):
         self.period = float(header["period_s"])
         self._every, self.fps = playback(self.speed, self.period)
         self._frames = Frames(world, title(header))
-        try:
-            self._file = VideoFile(self.video, self.fps, self._frames.size)
-        except OSError as err:
-            raise UserError(f"--video {self.video}: cannot write ({reason(err)})") from None
+        self._file = VideoFile(self.video, self.fps, self._frames.size)  # WriteFailed if the disk refuses
         self._began = _clock()
 
     def step(self, record: dict) -> None:
@@ -252,10 +257,7 @@ class Film(Sink):
         self.t = record["t"]
         frame = self._frames.frame(record, draw)
         if frame is not None:
-            try:
-                self._file.write(frame)
-            except OSError as err:
-                raise UserError(f"--video {self.video}: cannot write ({reason(err)})") from None
+            self._file.write(frame)
 
     def close(self, summary: dict | None) -> dict:
         if self._file is None:
@@ -267,9 +269,7 @@ class Film(Sink):
                 raise UserError(f"{log}: no steps to film")
             raise UserError(f"{log}: no step has a pose (a real robot's run logs none); nothing to film")
         try:
-            path, frames = self._file.close()
-        except OSError as err:
-            raise UserError(f"--video {self.video}: cannot write ({reason(err)})") from None
+            path, frames = self._file.close()  # the film whole, or WriteFailed and no film
         finally:
             self._file = None
         seconds = _clock() - self._began

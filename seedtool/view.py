@@ -34,7 +34,7 @@ import numpy as np
 
 from seeds.antigens import ANTIGEN_NAMES, N_ANTIGENS
 from seeds.errors import UserError
-from seeds.files import reason
+from seeds.files import check_output, reason
 from seeds.seedfile import ANTIBODIES_PER_ANTIGEN
 from seeds.vision import CAMERA_HEIGHT, CAMERA_WIDTH
 from seedtool.sinks import Sink
@@ -79,18 +79,16 @@ class Target:
     path: Path | None = None
 
 
-def check_target(text: str, option: str = "--rerun") -> Target:
-    """--rerun's value, checked before any work starts (the SDK too)."""
+def check_target(text: str, option: str = "--rerun", force: bool = False) -> Target:
+    """--rerun's value, checked before any work starts (the SDK too); a FILE.rrd as every output file is
+    (seeds.files.check_output: an existing one only with force)."""
     if text in ("spawn", "serve"):
         target = Target(text)
     else:
         path = Path(text)
         if path.suffix.lower() != ".rrd":
             raise UserError(f"{option} {text}: expected spawn, serve or a FILE.rrd")
-        if not path.parent.is_dir():
-            raise UserError(f"{option} {text}: no folder {path.parent}")
-        if path.is_dir():
-            raise UserError(f"{option} {text}: is a folder")
+        check_output(path, option, force)
         target = Target("file", path)
     _sdk()
     return target

@@ -137,6 +137,7 @@ def test_evaluation_independent_of_worker_count(tmp_path):
     assert len({r.t for r in a}) > 1
 
 
+@pytest.mark.slow
 def test_dask_cluster_evaluations_give_the_local_run(runs, tmp_path):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -259,9 +260,10 @@ def test_every_evolve_option_is_checked_before_any_work(tmp_path, monkeypatch):
 
 def test_an_unwritable_export_is_one_line(runs, tmp_path):
     (tmp_path / "afile").write_text("not a folder")
-    for target in (tmp_path / "afile" / "x.seed.json", Path("/proc/x.seed.json"), Path("/proc/x.seed.msgpack")):
+    for target, words in ((tmp_path / "afile" / "x.seed.json", "no folder"), (Path("/proc/x.seed.json"), "cannot write"),
+                          (Path("/proc/x.seed.msgpack"), "cannot write")):
         outcome = cli("export", str(runs["one"]), "-o", str(target))
-        assert outcome.refused_in_one_line() and "cannot write" in outcome.err, (target, outcome)
+        assert outcome.refused_in_one_line() and words in outcome.err, (target, outcome)
 
 
 def _descendants(pid: int) -> set[int]:
@@ -281,6 +283,7 @@ def _descendants(pid: int) -> set[int]:
     return found
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not hasattr(os, "pidfd_open"), reason="waits on processes with pidfds (Linux)")
 def test_sigkill_of_evolve_leaves_no_worker_forkserver_or_tracker_behind(runs, tmp_path):
     import select
@@ -357,6 +360,7 @@ def test_a_damaged_run_of_any_shape_is_refused_and_left_as_it_was(runs, tmp_path
     assert {p.name: p.read_bytes() for p in run.iterdir()} == before  # the manifest too: no "resumed", no "running"
 
 
+@pytest.mark.slow
 def test_the_final_five_are_re_evaluated_reproducibly_from_the_seed(tmp_path):
     """Re-evaluation (ga/reevaluate.py): the same --seed gives the same robots block for any worker count;
     it is recorded in the seed file (v2) in the antibodies' order and in the manifest."""
@@ -379,3 +383,30 @@ def test_the_final_five_are_re_evaluated_reproducibly_from_the_seed(tmp_path):
     assert [e["episodes"] for e in manifest["result"]["reeval"]] == [3] * 5
     _evolve(world, tmp_path / "c", 1, generations=1, reeval=3, seed=4)
     assert _content(tmp_path / "c" / rundir.SEED_FILE)["robots"] != a["robots"]
+
+
+@pytest.mark.slow
+def test_the_re_evaluation_says_what_it_does_and_the_eta_counts_it(tmp_path, monkeypatch, capsys):
+    """Before, `evolve` went silent for the re-evaluation of the final five (about 140 s on its defaults)
+    and its first ETA (26 min for a 7 min run) counted neither it nor a warm-up generation apart."""
+    from ga.display import Display
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "sealed.toml").write_text(SEALED)
+    outcome = cli("evolve", "--world", "sealed.toml", *ARGS, "--workers", "1", "--out", "r")
+    assert outcome.code == 0, outcome
+    lines = outcome.out.splitlines()
+    gens = [k for k, line in enumerate(lines) if line.startswith("gen ")]
+    first = lines[gens[0]]
+    assert "ETA <=" in first and "(1 generation to the cap + re-evaluation ~" in first, first
+    k = next(k for k, line in enumerate(lines) if line.startswith("re-evaluating the final five"))
+    assert k > gens[-1] and "on 2 fresh episodes each (10 episodes, about " in lines[k]
+    assert lines[k + 1].startswith("re-evaluated in ") and " speed " in lines[k + 1]
+
+    view = Display(total=10, reeval_episodes=200)  # a slow first generation (the workers starting), then 4-5 s ones
+    for n, wall in enumerate((40.0, 5.0, 4.0)):
+        record = {"generation": n, "criterion": None, "t_n": 1.0, "c_n": 1.0, "f_n": 1.0, "closest": 3,
+                  "closest_note": "-"}
+        view.generation(record, wall, 100.0, episodes=25)
+    assert view.reeval_s() == pytest.approx(200 * 4.0 / 25)  # at the last generation's pace a robot
+    assert capsys.readouterr().out.splitlines()[-1].endswith("ETA <=1m04s (7 generations to the cap + re-evaluation ~32s)")
