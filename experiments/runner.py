@@ -15,6 +15,7 @@ import multiprocessing
 import os
 import signal
 import sys
+import time
 from collections import Counter
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -35,6 +36,8 @@ BACKENDS = ("local", "dask")
 START_METHOD = "spawn"  # pool workers are children of the experiment, so they die with it (PDEATHSIG)
 RESULT_FORMAT = "seedtool.experiment-result"
 MAX_RESULT_BYTES = 64 << 20  # our choice: a GA run's result (seed file, history, final five) is ~100 KiB
+STOP_GRACE_S = 5.0  # our choice: on Ctrl-C a GA unit marks its run interrupted (a checkpoint) in this time, then its worker is killed
+STOPPED_EXIT = 143  # a worker's exit status when SIGTERM stopped its unit (128 + SIGTERM)
 
 
 KINDS = {"ga": run_ga, "episode": run_episode, "reeval": run_reeval}  # spec["kind"] -> the function that runs it
@@ -190,17 +193,39 @@ def _local(todo: list[Unit], workers: int, finished) -> None:
         return
     pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context(START_METHOD), initializer=_init_worker)
     try:
-        pending = {pool.submit(execute, u.spec): u for u in todo}
+        pending = {pool.submit(_work, u.spec): u for u in todo}
         while pending:
             ready, _ = wait(pending, return_when=FIRST_COMPLETED)
             for f in ready:
                 finished(pending.pop(f), f.result())
     except BaseException:
-        for p in list(getattr(pool, "_processes", {}).values()):
-            p.terminate()
-        pool.shutdown(wait=False, cancel_futures=True)
+        _stop_pool(pool)
         raise
     pool.shutdown()
+
+
+def _work(spec: dict) -> dict:
+    """execute() in a pool worker. A unit that _stop_pool's SIGTERM interrupted (a GA run takes it as
+    Ctrl-C and marks itself interrupted) ends its worker, which would otherwise go on to the next unit
+    queued for it."""
+    try:
+        return execute(spec)
+    except KeyboardInterrupt:
+        os._exit(STOPPED_EXIT)
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Stop every worker now: SIGTERM (a GA unit marks its run interrupted and resumable, an episode just
+    ends), then SIGKILL after STOP_GRACE_S."""
+    processes = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in processes:
+        p.terminate()
+    deadline = time.monotonic() + STOP_GRACE_S
+    for p in processes:
+        p.join(max(0.0, deadline - time.monotonic()))
+        if p.is_alive():
+            p.kill()
 
 
 def _dask(todo: list[Unit], workers: int, scheduler: str | None, finished) -> None:

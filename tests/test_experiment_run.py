@@ -125,6 +125,40 @@ def test_killed_experiment_resumes_without_redoing_finished_runs(worlds, tmp_pat
     assert "## sealed" in (out / "ais-report.md").read_text()
 
 
+def test_ctrl_c_stops_an_experiment_of_ga_runs_and_its_workers(worlds, tmp_path):
+    """Ctrl-C while two workers run GA units: the experiment ends within seconds, no worker is left and
+    none goes on to the next queued run (a GA unit takes the SIGTERM it is stopped with as an
+    interruption; its worker used to carry on with the next unit, for as long as there were units)."""
+    import psutil
+
+    from experiments.runner import STOP_GRACE_S
+
+    out = tmp_path / "ga"
+    cmd = [*SEEDTOOL, "experiment", "ga", "--world", str(worlds / "sealed.toml"), "--repeats", "4", "--scenarios",
+           "5x2", "--hand-runs", "0", "--reeval", "0", "--engine", "compiled", "--workers", "2", "--out", str(out)]
+    with Spawned(cmd, new_session=True) as proc:
+        runs = out / "ga-runs"
+        for _ in range(1500):  # until both workers are into their GA runs (a generation logged), or 5 min
+            if sum(bool(e.read_text()) for e in runs.rglob("events.jsonl")) >= 2:
+                break
+            try:
+                proc.proc.wait(0.2)  # returns at once should the experiment end
+            except subprocess.TimeoutExpired:
+                continue
+            raise AssertionError(f"the experiment ended before its runs: {proc.err[-2000:]}")
+        else:
+            raise AssertionError(f"no two GA runs into a generation: {proc.err[-2000:]}")
+        workers = psutil.Process(proc.pid).children(recursive=True)
+        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C in the terminal: the whole foreground group
+        assert proc.wait(STOP_GRACE_S + 30) == 130, proc.err
+    _, alive = psutil.wait_procs(workers, timeout=10)  # the workers and multiprocessing's resource tracker
+    assert not alive, alive
+    started = sorted(runs.rglob("manifest.json"))
+    assert len(started) == 2, started  # no third run began after Ctrl-C
+    # interrupted, or still "running" if stopped before its generation loop began: both resume
+    assert {json.loads(m.read_text())["status"] for m in started} <= {"interrupted", "running"}
+
+
 @pytest.mark.slow
 def test_dask_local_cluster_gives_the_local_results(worlds, tmp_path):
     pytest.importorskip("distributed")
