@@ -182,17 +182,17 @@ def record(robot: Robot) -> list[Sample]:
     def reading() -> tuple[float, float, float]:
         obs = robot.read()
         if obs.odometry is None:
-            raise UserError("seedtool calibrate: the robot reports no wheel steps, so it cannot measure distances")
+            raise UserError("calibration: the robot reports no wheel steps, so it cannot measure distances")
         follow.readings += 1
         if follow.readings > MAX_READINGS:
-            raise UserError(f"seedtool calibrate: {MAX_READINGS} readings and not done (the stand takes about "
+            raise UserError(f"calibration: {MAX_READINGS} readings and not done (the stand takes about "
                             f"{PLANNED_READINGS}); do the robot's wheel step counters follow its wheels?")
         steps = check.check(obs.t, obs.odometry)
         verdict = check.last
         follow.impossible = follow.impossible + 1 if steps is None else 0
         if steps is None:
             if check.flagged >= MAX_IMPOSSIBLE or follow.impossible >= MAX_IMPOSSIBLE_IN_A_ROW:
-                raise UserError(f"seedtool calibrate: the wheels' step counters moved {verdict.change} steps in one "
+                raise UserError(f"calibration: the wheels' step counters moved {verdict.change} steps in one "
                                 f"reading where the commanded speeds allow at most ({verdict.allowed[0]:.0f}, "
                                 f"{verdict.allowed[1]:.0f}), {check.flagged} times; are the robot's counters and "
                                 "link sound, and its clock the host's?")
@@ -249,7 +249,7 @@ class _Follow:
             return
         for k, wheel in enumerate(("left", "right")):
             if self._wanted[k] >= FOLLOW_MIN_STEPS and self._made[k] < FOLLOW_FRACTION * self._wanted[k]:
-                raise UserError(f"seedtool calibrate: the {wheel} wheel's step counter does not follow the wheel: "
+                raise UserError(f"calibration: the {wheel} wheel's step counter does not follow the wheel: "
                                 f"{self._made[k]:.0f} steps counted its way in {self._n} readings where "
                                 f"{self._wanted[k]:.0f} were commanded (a blocked wheel, a dead or frozen counter?)")
         self._n, self._wanted, self._made = 0, [0.0, 0.0], [0.0, 0.0]
@@ -312,6 +312,6 @@ def fit(samples: list[Sample], robot: str = "", ir_curve: str = epuck.DEFAULT_IR
                      + ", ".join(few)] if few else []) + \
                    ([f"gain against the sim outside [{GAIN_RANGE[0]:g}, {GAIN_RANGE[1]:g}]: " + ", ".join(steep)]
                     if steep else [])
-        raise UserError(f"seedtool calibrate: {'; '.join(problems)}; was the robot's front touching a flat wall?")
+        raise UserError(f"calibration: {'; '.join(problems)}; was the robot's front touching a flat wall?")
     created = datetime.now(timezone.utc).isoformat(timespec="seconds")
     return Calibration(tuple(gains), tuple(offsets), tuple(rms), tuple(counts), robot, ir_curve, created)

@@ -125,6 +125,7 @@ def test_killed_experiment_resumes_without_redoing_finished_runs(worlds, tmp_pat
     assert "## sealed" in (out / "ais-report.md").read_text()
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_an_experiment_of_ga_runs_and_its_workers(worlds, tmp_path):
     """Ctrl-C while two workers run GA units: the experiment ends within seconds, no worker is left and
     none goes on to the next queued run (a GA unit takes the SIGTERM it is stopped with as an
