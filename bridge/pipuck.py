@@ -225,7 +225,12 @@ class PiPuckEpuck(EpuckLink):
     def _open_camera(camera):
         if camera is None or not isinstance(camera, (int, str)):
             return camera
-        capture = cv2.VideoCapture(camera)
+        level = cv2.utils.logging.getLogLevel()
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)  # its own lines: ours below says it
+        try:
+            capture = cv2.VideoCapture(camera)
+        finally:
+            cv2.utils.logging.setLogLevel(level)
         if not capture.isOpened():
             capture.release()
             raise UserError(f"pipuck camera {camera!r}: cannot open it (no camera there? camera=none runs "

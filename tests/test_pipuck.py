@@ -159,6 +159,18 @@ def test_a_robot_that_goes_away_is_a_lost_link_with_the_motors_stopped():
     robot.close()
 
 
+def test_a_camera_index_with_no_camera_is_one_line_with_no_opencv_warning_before_it():
+    """OpenCV's own V4L warnings ("can't open camera by index") used to come before seedtool's line."""
+    import subprocess
+
+    from spawned import SEEDTOOL
+
+    done = subprocess.run([SEEDTOOL, "run", "--robot", "pipuck,camera=63", "--max-time", "1"], capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
+    assert done.stderr.startswith("seedtool: error: pipuck camera 63: cannot open it"), done.stderr
+
+
 def test_no_robot_at_the_address_no_bus_and_no_camera_are_clear_errors(tmp_path):
     with pytest.raises(LinkLost, match="no e-puck2 answers at 0x1e"):
         PiPuckEpuck(MockPiPuck(ToyRobot()).bus, address=0x1E, camera=None, reconnect_s=0)
