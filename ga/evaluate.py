@@ -166,6 +166,18 @@ def _cluster_work(world: str, world_toml: str, engine: str, task: dict) -> dict:
     return evaluate(robot, task)
 
 
+def dask_client(scheduler: str):
+    """A Dask client of the scheduler at this address; UserError if Dask is missing or it cannot be reached."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise UserError("--scheduler needs Dask: pip install 'seedtool[cluster]'") from None
+    try:
+        return Client(scheduler, timeout=f"{SCHEDULER_TIMEOUT_S}s")
+    except OSError as err:
+        raise UserError(f"--scheduler {scheduler}: cannot reach the Dask scheduler ({err})") from None
+
+
 class Evaluator:
     """Evaluates tasks on `workers` local processes (1: in this process) or, given a scheduler address,
     on a Dask cluster, in the named simulation engine (sim/engines.py); results in task order."""
@@ -220,14 +232,7 @@ class Evaluator:
             from seeds.files import read_bounded
             from sim.world import MAX_BYTES, resolve
 
-            try:
-                from distributed import Client
-            except ImportError:
-                raise UserError("--scheduler needs Dask: pip install 'seedtool[cluster]'") from None
-            try:
-                self._client = Client(self.scheduler, timeout=f"{SCHEDULER_TIMEOUT_S}s")
-            except OSError as err:
-                raise UserError(f"--scheduler {self.scheduler}: cannot reach the Dask scheduler ({err})") from None
+            self._client = dask_client(self.scheduler)
             self._world_toml = read_bounded(resolve(self.world), MAX_BYTES).decode("utf-8")
         return self._client, self._world_toml
 

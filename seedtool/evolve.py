@@ -97,6 +97,10 @@ def evolve(
                        crn=bool(crn), mutation=mutation or DEFAULT_BOUNDS,
                        reeval=REEVAL_EPISODES if reeval is None else reeval, engine=engine_of(engine))
     run_dir = out if out is not None else Path("runs") / f"{name}-{scheme_obj.name}-s{seed}"
+    if scheduler is not None:  # reached before the run directory is made: a run that cannot start leaves none
+        from ga.evaluate import dask_client
+
+        dask_client(scheduler).close()
 
     def start() -> Path:
         rundir.new_run(run_dir, config, command)

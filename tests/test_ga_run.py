@@ -151,6 +151,7 @@ def test_unreachable_scheduler_is_one_line(runs, tmp_path, monkeypatch):
     monkeypatch.setattr("ga.evaluate.SCHEDULER_TIMEOUT_S", 1)
     with pytest.raises(UserError, match="--scheduler tcp://127.0.0.1:9: cannot reach"):
         _evolve(runs["world"], tmp_path / "nowhere", workers=1, scheduler="tcp://127.0.0.1:9")
+    assert not (tmp_path / "nowhere").exists()  # a run that cannot start leaves no run directory to trip over
 
 
 def test_capped_run_files(runs):
